@@ -1,0 +1,7 @@
+# strata — the one command-line front end; thin subcommands over the libraries.
+add_executable(strata
+  main.cpp
+  progress.cpp
+  cmd_log.cpp)
+target_link_libraries(strata PRIVATE strata::ingest strata::log strata::mapping strata::sim
+  CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)

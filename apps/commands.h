@@ -1,0 +1,35 @@
+/// @file commands.h
+/// @brief Subcommand registration and the CLI's error convention.
+///
+/// Exit codes: 0 success, 1 data error (one-line message on stderr), 2 usage error.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <stdexcept>
+#include <string>
+
+#include "strata/result.h"
+
+namespace strata::apps {
+
+/// Thrown by a subcommand for bad data or a failed operation; main prints
+/// "strata: error: <message>" and exits 1.
+struct DataError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// The value of `r`, or a DataError with its message.
+template <class T>
+T Unwrap(Result<T> r) {
+  if (!r.ok()) throw DataError(r.error().message);
+  return std::move(r).value();
+}
+inline void Unwrap(Result<void> r) {
+  if (!r.ok()) throw DataError(r.error().message);
+}
+
+/// `strata log info|cat|sample`.
+void RegisterLogCommands(CLI::App& app);
+
+}  // namespace strata::apps

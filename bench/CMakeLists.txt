@@ -1,0 +1,3 @@
+# Benchmarks: Google Benchmark micro runs; macro runs are scripts beside them.
+add_executable(log_bench log_bench.cpp)
+target_link_libraries(log_bench PRIVATE strata::log benchmark::benchmark strata_warnings)

@@ -1,0 +1,14 @@
+# strata::mapping — frames, TSDF, versions, products, tile math, store (DESIGN.md section 3).
+# Never depends on protobuf or Beast.
+add_subdirectory(base)
+add_library(strata_mapping STATIC
+  src/frames.cpp
+  src/site_frame.cpp)
+add_library(strata::mapping ALIAS strata_mapping)
+target_include_directories(strata_mapping PUBLIC include)
+target_link_libraries(strata_mapping
+  PUBLIC strata::base Eigen3::Eigen
+  PRIVATE strata_warnings ${GeographicLib_LIBRARIES}
+          OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
+          SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB)
+target_include_directories(strata_mapping PRIVATE ${GeographicLib_INCLUDE_DIRS})

@@ -1,0 +1,22 @@
+include(GoogleTest)
+
+# One test binary per module (STYLE.md section 8).
+function(strata_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main strata_warnings)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endfunction()
+
+strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)
+strata_test(mapping_test SOURCES mapping/frames_test.cpp LIBS strata::mapping)
+strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
+  LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer
+       GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB Boost::headers Threads::Threads
+       ${GeographicLib_LIBRARIES} ${PCL_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
+       spdlog::spdlog)
+target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib_INCLUDE_DIRS})
+
+strata_test(apps_test SOURCES apps/cli_test.cpp LIBS strata::log nlohmann_json::nlohmann_json)
+target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")
+add_dependencies(apps_test strata)

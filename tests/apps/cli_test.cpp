@@ -1,0 +1,106 @@
+// The strata CLI as a user runs it: exit codes, messages, counts.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "strata/ingest/log_sample.h"
+#include "strata/ingest/log_writer.h"
+
+namespace {
+
+struct Run {
+  int exit_code;
+  std::string out;  // stdout + stderr
+};
+
+Run Strata(const std::string& args) {
+  const std::string cmd = std::string(STRATA_BIN) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() / ("strata-cli-" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  std::filesystem::path dir_;
+};
+
+TEST_F(Cli, HelpEverywhereAndUsageErrorsExit2) {
+  for (const char* cmd :
+       {"--help", "log --help", "log info --help", "log cat --help", "log sample --help"}) {
+    const auto r = Strata(cmd);
+    EXPECT_EQ(r.exit_code, 0) << cmd;
+    EXPECT_NE(r.out.find("Usage"), std::string::npos) << cmd << ": " << r.out;
+  }
+  EXPECT_EQ(Strata("").exit_code, 2);
+  EXPECT_EQ(Strata("log frobnicate").exit_code, 2);
+  EXPECT_EQ(Strata("log info").exit_code, 2);
+}
+
+TEST_F(Cli, LogInfoCountsWhatTheWriterWrote) {
+  std::map<std::string, int> expected;
+  strata::ingest::ForEachSampleRecord(
+      3.0, [&](const strata::proto::LogRecord& r) { ++expected[r.source()]; });
+  const auto w = Strata("log sample --seconds 3 --out " + Path("a.slog"));
+  ASSERT_EQ(w.exit_code, 0) << w.out;
+  const auto r = Strata("log info --json " + Path("a.slog"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  for (const auto& [source, count] : expected) {
+    EXPECT_EQ(j["sources"][source]["count"].get<int>(), count) << source;
+  }
+  EXPECT_EQ(j["sources"]["imu"]["rate_hz"].get<double>(), 200.0);
+  EXPECT_EQ(j["problems"]["truncated_bytes"].get<int>(), 0);
+  const auto text = Strata("log info " + Path("a.slog"));
+  EXPECT_EQ(text.exit_code, 0);
+  EXPECT_NE(text.out.find("multibeam"), std::string::npos);
+}
+
+TEST_F(Cli, CorruptLogIsADataErrorWithOneLineNamingTheOffset) {
+  ASSERT_EQ(Strata("log sample --seconds 1 --out " + Path("b.slog")).exit_code, 0);
+  std::fstream f(Path("b.slog"), std::ios::in | std::ios::out | std::ios::binary);
+  f.seekp(5000);
+  f.put('\x55');
+  f.close();
+  const auto r = Strata("log info " + Path("b.slog"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("strata: error:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("byte offset"), std::string::npos) << r.out;
+  const auto skip = Strata("log info --skip-corrupt " + Path("b.slog"));
+  EXPECT_EQ(skip.exit_code, 0) << skip.out;
+  EXPECT_NE(skip.out.find("skipped"), std::string::npos) << skip.out;
+  EXPECT_EQ(Strata("log info " + Path("missing.slog")).exit_code, 1);
+}
+
+TEST_F(Cli, LogCatPrintsOneJsonObjectPerRecord) {
+  ASSERT_EQ(Strata("log sample --seconds 0.5 --out " + Path("c.slog")).exit_code, 0);
+  int expected = 0;
+  strata::ingest::ForEachSampleRecord(0.5, [&](const strata::proto::LogRecord&) { ++expected; });
+  const auto r = Strata("log cat " + Path("c.slog"));
+  ASSERT_EQ(r.exit_code, 0);
+  int lines = 0;
+  std::istringstream in(r.out);
+  for (std::string line; std::getline(in, line); ++lines) {
+    const auto j = nlohmann::json::parse(line);
+    EXPECT_TRUE(j.contains("t")) << line;
+  }
+  EXPECT_EQ(lines, expected);
+}
+
+}  // namespace
