@@ -15,10 +15,11 @@ build: setup
 	cmake --preset $(PRESET) -DSTRATA_WERROR=ON
 	cmake --build --preset $(PRESET)
 
+# Until ingest and serve exist, the demo simulates the reference survey and summarizes it.
 demo: build
-	@mkdir -p demo-data
-	$(STRATA) log sample --seconds 60 --out demo-data/sample.slog
-	$(STRATA) log info demo-data/sample.slog
+	@test -f demo-data/bejanca/survey.slog || \
+	  $(STRATA) simulate --scenario bejanca --out demo-data/bejanca
+	$(STRATA) log info demo-data/bejanca/survey.slog
 
 unit: build
 	ctest --preset $(PRESET) -j2

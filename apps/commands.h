@@ -31,5 +31,7 @@ inline void Unwrap(Result<void> r) {
 
 /// `strata log info|cat|sample`.
 void RegisterLogCommands(CLI::App& app);
+/// `strata simulate`.
+void RegisterSimulateCommand(CLI::App& app);
 
 }  // namespace strata::apps

@@ -20,3 +20,6 @@ target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib
 strata_test(apps_test SOURCES apps/cli_test.cpp LIBS strata::log nlohmann_json::nlohmann_json)
 target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")
 add_dependencies(apps_test strata)
+
+strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
+  LIBS strata::sim strata::ingest GDAL::GDAL nlohmann_json::nlohmann_json)
