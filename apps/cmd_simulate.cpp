@@ -12,8 +12,8 @@ namespace {
 struct SimulateOptions {
   std::string scenario, terrain, out, base, misalign;
   uint64_t seed = 1;
-  double duration_s = 0, ssp_offset_mps = 0;
-  bool noiseless = false;
+  double duration_s = 0, ssp_offset_mps = 0, water_level_m = 0;
+  bool noiseless = false, acoustic_image = false;
 };
 
 void RunSimulate(const SimulateOptions& o) {
@@ -27,6 +27,8 @@ void RunSimulate(const SimulateOptions& o) {
   config.terrain_path = o.terrain;
   config.noiseless = o.noiseless;
   config.water.ssp_logged_offset_mps = o.ssp_offset_mps;
+  config.water_level_m = o.water_level_m;
+  config.mbes.acoustic_image = o.acoustic_image;
   if (!o.misalign.empty()) {
     if (std::sscanf(o.misalign.c_str(), "%lf,%lf", &config.misalign_deg, &config.misalign_m) != 2) {
       throw CLI::ValidationError("--misalign", "expected DEG,M, got '" + o.misalign + "'");
@@ -67,6 +69,9 @@ void RegisterSimulateCommand(CLI::App& app) {
                   "DEG,M: make the header's multibeam mount wrong by that much");
   cmd->add_option("--ssp-offset", o->ssp_offset_mps,
                   "error of the logged sound speed profile, m/s");
+  cmd->add_option("--water-level", o->water_level_m, "water surface above the site datum, m");
+  cmd->add_flag("--acoustic-image", o->acoustic_image,
+                "pings carry beams x range bins of intensity instead of detections (large)");
   cmd->add_flag("--noiseless", o->noiseless, "turn every sensor error off (for tests)");
   cmd->callback([o] { RunSimulate(*o); });
 }

@@ -23,3 +23,4 @@ add_dependencies(apps_test strata)
 
 strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
   LIBS strata::sim strata::ingest GDAL::GDAL nlohmann_json::nlohmann_json)
+target_compile_definitions(sim_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

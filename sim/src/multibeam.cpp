@@ -2,12 +2,46 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+#include <vector>
 
 namespace strata::sim {
 namespace {
 
 constexpr double kMaxSlope = 3.5;  // steepest terrain the safe step assumes
 constexpr double kMinStepM = 0.05, kMaxStepM = 2.0;
+
+/// Replaces the detections by beams x bins of echo intensity (5 cm range bins): a noise
+/// floor, the bottom echo (Gaussian, 1.5 bins) at the detection, and a weaker multipath
+/// echo at 1.6-2x the range, so that the strongest echo has to be picked.
+void AddAcousticImage(proto::MultibeamPing& ping, const std::vector<double>& twtt,
+                      const MultibeamNoise& noise, std::mt19937_64& rng) {
+  const double c = ping.sound_speed_mps();
+  const double bin_s = 2 * 0.05 / c;
+  const double max_twtt = 2 * noise.max_range_m / 1400.0;
+  const int bins = static_cast<int>(std::ceil(max_twtt / bin_s));
+  std::string image(static_cast<size_t>(noise.beams) * bins, '\0');
+  std::uniform_real_distribution<double> floor(4.0, 24.0), mp(1.6, 2.0);
+  for (int b = 0; b < noise.beams; ++b) {
+    const double peak = twtt[b] / bin_s, ghost = peak * mp(rng);
+    for (int k = 0; k < bins; ++k) {
+      double v = floor(rng);
+      if (twtt[b] > 0) {
+        v += 200 * std::exp(-0.5 * (k - peak) * (k - peak) / 2.25);
+        v += 70 * std::exp(-0.5 * (k - ghost) * (k - ghost) / 9.0);
+      }
+      image[static_cast<size_t>(b) * bins + k] = static_cast<char>(std::clamp(v, 0.0, 255.0));
+    }
+  }
+  auto* img = ping.mutable_image();
+  img->set_beams(noise.beams);
+  img->set_bins(bins);
+  img->set_start_time_s(0.0);
+  img->set_bin_duration_s(bin_s);
+  img->set_intensity_u8(std::move(image));
+  ping.clear_two_way_travel_time_s();
+  ping.clear_quality();
+}
 
 }  // namespace
 
@@ -86,6 +120,7 @@ proto::MultibeamPing MakePing(const TerrainGrid& terrain, const ingest::SoundSpe
   std::normal_distribution<double> gauss(0.0, 1.0);
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   const double half = 0.5 * noise.swath_deg * M_PI / 180;
+  std::vector<double> echo_twtt(noise.beams, 0.0);  // for the acoustic image
   for (int b = 0; b < noise.beams; ++b) {
     const double across = noise.beams > 1 ? -half + 2 * half * b / (noise.beams - 1) : 0.0;
     ping.add_across_angle_rad(static_cast<float>(across));
@@ -113,13 +148,15 @@ proto::MultibeamPing MakePing(const TerrainGrid& terrain, const ingest::SoundSpe
     }
     range = std::max(range, 0.1);
     // Travel time scales with the path: the refracted path is close to proportional.
-    ping.add_two_way_travel_time_s(static_cast<float>(hit.twtt_s * range / hit.range_m));
+    echo_twtt[b] = hit.twtt_s * range / hit.range_m;
+    ping.add_two_way_travel_time_s(static_cast<float>(echo_twtt[b]));
     const double ci = std::max(std::cos(hit.incidence_rad), 1e-3);
     ping.add_intensity_db(
         static_cast<float>(-10 + 20 * std::log10(ci) - 40 * std::log10(hit.range_m)));
     const double inc_deg = hit.incidence_rad * 180 / M_PI;
     ping.add_quality(inc_deg < 60 ? 3 : inc_deg < 75 ? 2 : 1);
   }
+  if (noise.acoustic_image) AddAcousticImage(ping, echo_twtt, noise, rng);
   return ping;
 }
 

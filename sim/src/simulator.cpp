@@ -67,9 +67,11 @@ Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
   s.pit_length_m = c.pit_length_m;
   s.pit_width_m = c.pit_width_m;
   s.pit_depth_m = c.pit_depth_m;
+  s.water_level_m = c.water_level_m;
   if (!c.terrain_path.empty()) {
     auto grid = LoadDemAsPit(c.terrain_path, c.pit_length_m + 2 * kPitMarginM,
-                             c.pit_width_m + 2 * kPitMarginM, c.pit_depth_m, -1.0, kGridCellM);
+                             c.pit_width_m + 2 * kPitMarginM, c.pit_depth_m, c.water_level_m - 1.0,
+                             kGridCellM);
     if (!grid) return grid.error();
     s.terrain = std::move(*grid);
     s.terrain_source = "dem " + c.terrain_path;
@@ -82,6 +84,8 @@ Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
     p.margin_m = kPitMarginM;
     p.cell_m = kGridCellM;
     p.boulders = c.pit_length_m > 60 ? 6 : 2;
+    p.rim_elevation_m = c.water_level_m - 1.0;
+    p.max_elevation_m = c.water_level_m - 0.2;
     s.terrain = MakePit(p, c.seed);
     s.terrain_source = "parametric pit";
   }
@@ -154,6 +158,7 @@ Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_st
   const double x0 = -site.pit_length_m / 2 + c.survey_inset_x_m, x1 = -x0;
   const double y0 = -site.pit_width_m / 2 + c.survey_inset_y_m, y1 = -y0;
   MotionParams mp;
+  mp.surface_z_m = site.water_level_m;
   mp.speed_mps = c.speed_mps;
   mp.turn_radius_m = std::min(4.0, c.line_spacing_m / 2);
   if (hrov) {

@@ -100,8 +100,11 @@ TerrainGrid MakePit(const PitParams& p, uint64_t seed) {
     }
     return z;
   };
-  // Ramp: a shelf along the north wall descending from the rim (west) to the floor (east).
-  const double ramp_w = 6.0;
+  // Ramp: a 6 m wide haul road cut diagonally across the north benches, from the rim
+  // (west) down to the floor, at a constant grade; 2 m shoulders blend it in.
+  const double s_floor = faces * face_run + p.benches * bench_w;
+  const Eigen::Vector2d ramp_a(-0.8 * hx, hy - 2.0), ramp_b(hx - s_floor - 5.0, hy - s_floor - 1.0);
+  const double ramp_half_w = 3.0, ramp_shoulder = 2.0;
   std::mt19937_64 rng(seed ^ 0xB0u);
   std::uniform_real_distribution<double> ux(-0.6 * hx, 0.6 * hx), uy(-0.4 * hy, 0.4 * hy);
   std::uniform_real_distribution<double> uh(0.8, 2.0), ur(0.8, 2.0);
@@ -118,9 +121,15 @@ TerrainGrid MakePit(const PitParams& p, uint64_t seed) {
       const double x = g.x0() + i * p.cell_m, y = g.y0() + j * p.cell_m;
       const double s = -RoundedRectSdf(x, y, hx, hy, 12.0);  // inward distance from the rim
       double z = p.rim_elevation_m + (s > 0 ? profile(s) : 0.05 * (-s));  // shore rises outside
-      const double along = (x + hx) / (2 * hx);  // 0 at the west end, 1 at the east end
-      if (s > 0 && s < ramp_w && y > 0 && along > 0 && along < 1) {
-        z = std::max(z, p.rim_elevation_m - p.depth_m * along);
+      {
+        const Eigen::Vector2d q(x, y), ab = ramp_b - ramp_a;
+        const double f = std::clamp((q - ramp_a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
+        const double d = (q - (ramp_a + f * ab)).norm();
+        if (s > 0 && d < ramp_half_w + ramp_shoulder) {
+          const double ramp_z = p.rim_elevation_m - p.depth_m * f;
+          const double w = 1.0 - SmoothStep((d - ramp_half_w) / ramp_shoulder);
+          z = w * ramp_z + (1 - w) * z;
+        }
       }
       double n = 0, amp = 1, scale = 8;  // 4 octaves of value noise: 8, 4, 2, 1 m
       for (int o = 0; o < 4; ++o, amp *= 0.5, scale *= 0.5) {
@@ -131,7 +140,7 @@ TerrainGrid MakePit(const PitParams& p, uint64_t seed) {
         const double d2 = (x - b.x) * (x - b.x) + (y - b.y) * (y - b.y);
         if (d2 < 9 * b.r * b.r) z += b.h * std::exp(-d2 / (b.r * b.r));
       }
-      g.at(i, j) = static_cast<float>(std::min(z, -0.2));  // stays under water
+      g.at(i, j) = static_cast<float>(std::min(z, p.max_elevation_m));  // stays under water
     }
   }
   return g;

@@ -129,7 +129,7 @@ void Trajectory::PoseAtTau(double tau, Eigen::Vector3d& p_map,
   const double pitch = wave(m_.pitch_amp_rad, m_.pitch_period_s, 1.1);
   const double yaw = heading + wave(m_.yaw_amp_rad, m_.yaw_period_s, 2.0);
   const double heave = wave(m_.heave_amp_m, m_.heave_period_s, 0.7);
-  p_map = Eigen::Vector3d(xy.x(), xy.y(), -m_.depth_m + heave);
+  p_map = Eigen::Vector3d(xy.x(), xy.y(), m_.surface_z_m - m_.depth_m + heave);
   q_map_body = mapping::NedToEnu(mapping::QuatFromRollPitchYaw(roll, pitch, yaw));
 }
 

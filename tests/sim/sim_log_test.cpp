@@ -258,6 +258,26 @@ TEST_F(SimRun, ExcavatedVolumeEqualsTheTerrainDifference) {
   EXPECT_NEAR(v * cell * cell, volume, 0.01 * volume);
 }
 
+TEST_F(SimRun, BaseSiteIsSurveyedAgainWithItsDigs) {
+  Run("excavation", "base", 10, false);
+  SimConfig c;
+  ASSERT_TRUE(ScenarioConfig("small", c));
+  c.duration_s = 10;
+  c.origin_lat_deg = 10.0;  // ignored: the base's origin wins
+  auto r = Simulate(c, Dir("again").string(), Dir("base").string());
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  std::ifstream a(Dir("base") / "truth/site.json"), b(Dir("again") / "truth/site.json");
+  const auto ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
+  EXPECT_EQ(ja["origin"], jb["origin"]);
+  EXPECT_GT(jb["surveys"][0]["start_time_s"].get<double>(), ja["end_time_s"].get<double>());
+  // The new survey sees the trench: the terrain is the base's terrain after the dig.
+  auto after = ReadTerrainLocal((Dir("base") / "truth/terrain_local_after.tif").string());
+  auto again = ReadTerrainLocal((Dir("again") / "truth/terrain_local.tif").string());
+  ASSERT_TRUE(after.ok() && again.ok());
+  EXPECT_EQ(after->values(), again->values());
+  EXPECT_FALSE(Simulate(c, Dir("bad").string(), Dir("missing").string()).ok());
+}
+
 TEST_F(SimRun, LogInfoShowsTheConfiguredRates) {
   Run("hrov", "rates", 60, false);
   auto reader = ingest::LogReader::Open((Dir("rates") / "survey.slog").string());

@@ -1,7 +1,9 @@
 // The simulator against analytic truth: ray casting, refraction, terrain, excavation.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <random>
 
 #include "strata/ingest/sound_speed.h"
@@ -88,6 +90,49 @@ TEST(MakePing, NoiselessPingOverAFlatFloorReconstructsTheFloor) {
     EXPECT_NEAR(rp.depth_m, 15.0, 5e-3) << "beam " << b;
   }
   EXPECT_EQ(returned, 256);  // 120 deg swath at 14.5 m: all within 60 m and 80 deg
+}
+
+TEST(MakePing, AcousticImageStrongestEchoIsTheBottom) {
+  const auto floor = Flat(-15.0);
+  const ingest::SoundSpeedProfile ssp({0.0, 10.0}, {1500.0, 1480.0});
+  const Eigen::Quaterniond q_map_sonar(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()));
+  MultibeamNoise noise;
+  std::mt19937_64 rng_a(3), rng_b(3);
+  const auto detections =
+      MakePing(floor, ssp, 0.0, {0, 0, -0.5}, q_map_sonar, noise, true, 1, rng_a);
+  noise.acoustic_image = true;
+  const auto imaged = MakePing(floor, ssp, 0.0, {0, 0, -0.5}, q_map_sonar, noise, true, 1, rng_b);
+  ASSERT_EQ(imaged.two_way_travel_time_s_size(), 0);  // the picking is left to ingest
+  const auto& img = imaged.image();
+  ASSERT_EQ(img.beams(), 256u);
+  ASSERT_EQ(img.intensity_u8().size(), size_t{img.beams()} * img.bins());
+  for (uint32_t b = 0; b < img.beams(); b += 15) {
+    const auto* row =
+        reinterpret_cast<const uint8_t*>(img.intensity_u8().data()) + size_t{b} * img.bins();
+    const uint32_t best = std::max_element(row, row + img.bins()) - row;
+    const double twtt = img.start_time_s() + best * img.bin_duration_s();
+    EXPECT_NEAR(twtt, detections.two_way_travel_time_s(b), 1.5 * img.bin_duration_s()) << b;
+  }
+}
+
+TEST(Terrain, RealDemBecomesAPitOfTheRequestedRelief) {
+  // ../shared/data beside the project root (see its README); skipped where absent.
+  const std::string path =
+      std::string(STRATA_SOURCE_DIR) + "/../shared/data/terrain/pysheds_dem.tif";
+  if (!std::ifstream(path)) GTEST_SKIP() << "shared data not found: " << path;
+  auto g = LoadDemAsPit(path, 125, 90, 27, -1.0, 0.5);
+  ASSERT_TRUE(g.ok()) << g.error().message;
+  const auto [lo, hi] = std::minmax_element(g->values().begin(), g->values().end());
+  // Relief scaled to 27 m below a top at -1 m; bilinear resampling onto the coarser site
+  // grid can miss the single highest and lowest DEM cells by a little.
+  EXPECT_LE(*hi, -1.0 + 1e-4);
+  EXPECT_NEAR(*hi, -1.0, 0.5);
+  EXPECT_GE(*lo, -28.0 - 1e-4);
+  EXPECT_NEAR(*lo, -28.0, 0.5);
+  EXPECT_EQ(g->nx(), 251);
+  auto missing = LoadDemAsPit("/nonexistent.tif", 125, 90, 27, -1.0, 0.5);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.error().message.find("/nonexistent.tif"), std::string::npos);
 }
 
 TEST(Terrain, PitHasItsDepthAndExcavationVolumeIsExact) {

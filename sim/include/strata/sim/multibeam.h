@@ -33,7 +33,8 @@ BeamHit CastBeam(const TerrainGrid& terrain, const ingest::SoundSpeedProfile& ss
 Eigen::Vector3d BeamDirection(double across_rad, double along_rad);
 
 /// One ping from the sonar at (origin, q_map_sonar): travel times with range noise,
-/// outliers and drop-outs from `noise` (none if `noiseless`), drawn from `rng`.
+/// outliers and drop-outs from `noise` (none if `noiseless`), drawn from `rng`. With
+/// `noise.acoustic_image` the ping carries beams x bins of intensity instead of detections.
 proto::MultibeamPing MakePing(const TerrainGrid& terrain, const ingest::SoundSpeedProfile& ssp,
                               double water_level_m, const Eigen::Vector3d& origin_map,
                               const Eigen::Quaterniond& q_map_sonar, const MultibeamNoise& noise,

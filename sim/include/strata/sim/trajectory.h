@@ -20,6 +20,7 @@ struct Kinematics {
 struct MotionParams {
   double speed_mps = 1.2;
   double turn_radius_m = 4.0;  ///< fillet radius at waypoints (limited by segment lengths)
+  double surface_z_m = 0.0;    ///< water surface elevation in map ENU
   double depth_m = 0.0;        ///< body origin depth below the water surface
   double still_s = 20.0;       ///< initial still period (AHRS alignment)
   double ramp_s = 5.0;         ///< speed ramp after it
