@@ -4,6 +4,7 @@ add_library(strata_sim STATIC
   src/multibeam.cpp
   src/sensors.cpp
   src/simulator.cpp
+  src/site_json.cpp
   src/terrain.cpp
   src/trajectory.cpp
   src/truth_io.cpp

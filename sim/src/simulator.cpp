@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sensors.h"
+#include "site_json.h"
 #include "strata/ingest/log_writer.h"
 #include "strata/mapping/frames.h"
 #include "strata/sim/multibeam.h"
@@ -101,13 +102,6 @@ void SetVec(proto::Vector3* v, const Eigen::Vector3d& x) {
   v->set_x(x.x());
   v->set_y(x.y());
   v->set_z(x.z());
-}
-
-json MountJson(const Mount& m) {
-  const auto& q = m.q_body_sensor;
-  return {
-      {"t_body_sensor_m", {m.t_body_sensor_m.x(), m.t_body_sensor_m.y(), m.t_body_sensor_m.z()}},
-      {"q_body_sensor_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
 }
 
 proto::LogHeader MakeHeader(const SimConfig& c, const Site& site, const Mounts& believed, double t0,
@@ -299,56 +293,6 @@ Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_st
   return r;
 }
 
-json ConfigJson(const SimConfig& c) {
-  return {{"imu",
-           {{"rate_hz", c.imu.rate_hz},
-            {"gyro_arw_deg_per_sqrt_h", c.imu.gyro_arw_deg_per_sqrt_h},
-            {"gyro_bias_instability_deg_per_h", c.imu.gyro_bias_instability_deg_per_h},
-            {"gyro_turn_on_bias_deg_per_s", c.imu.gyro_turn_on_bias_deg_per_s},
-            {"accel_vrw_mps_per_sqrt_h", c.imu.accel_vrw_mps_per_sqrt_h},
-            {"accel_bias_instability_ug", c.imu.accel_bias_instability_ug},
-            {"accel_turn_on_bias_mg", c.imu.accel_turn_on_bias_mg},
-            {"bias_correlation_s", c.imu.bias_correlation_s},
-            {"mag_rate_hz", c.imu.mag_rate_hz},
-            {"mag_sigma_ut", c.imu.mag_sigma_ut},
-            {"mag_hard_iron_ut", c.imu.mag_hard_iron_ut}}},
-          {"multibeam",
-           {{"rate_hz", c.mbes.rate_hz},
-            {"beams", c.mbes.beams},
-            {"swath_deg", c.mbes.swath_deg},
-            {"beam_width_deg", c.mbes.beam_width_deg},
-            {"range_sigma_m", c.mbes.range_sigma_m},
-            {"range_sigma_frac", c.mbes.range_sigma_frac},
-            {"outlier_frac", c.mbes.outlier_frac},
-            {"max_range_m", c.mbes.max_range_m},
-            {"max_incidence_deg", c.mbes.max_incidence_deg}}},
-          {"usbl",
-           {{"rate_hz", c.usbl.rate_hz},
-            {"sigma_m", c.usbl.sigma_m},
-            {"sigma_frac", c.usbl.sigma_frac},
-            {"lost_frac", c.usbl.lost_frac},
-            {"burst_s", {c.usbl.burst_min_s, c.usbl.burst_max_s}},
-            {"outlier_frac", c.usbl.outlier_frac},
-            {"outlier_m", {c.usbl.outlier_min_m, c.usbl.outlier_max_m}}}},
-          {"dvl",
-           {{"rate_hz", c.dvl.rate_hz},
-            {"sigma_frac", c.dvl.sigma_frac},
-            {"sigma_mps", c.dvl.sigma_mps},
-            {"max_altitude_m", c.dvl.max_altitude_m},
-            {"max_incidence_deg", c.dvl.max_incidence_deg},
-            {"beam_angle_deg", c.dvl.beam_angle_deg},
-            {"dropout_frac", c.dvl.dropout_frac},
-            {"outlier_frac", c.dvl.outlier_frac},
-            {"outlier_mps", c.dvl.outlier_mps}}},
-          {"pressure", {{"rate_hz", c.pressure.rate_hz}, {"sigma_pa", c.pressure.sigma_pa}}},
-          {"gnss",
-           {{"rate_hz", c.gnss.rate_hz},
-            {"sigma_h_m", c.gnss.sigma_h_m},
-            {"sigma_v_m", c.gnss.sigma_v_m},
-            {"heading_sigma_deg", c.gnss.heading_sigma_deg}}},
-          {"noiseless", c.noiseless}};
-}
-
 }  // namespace
 
 Result<SimSummary> Simulate(const SimConfig& c, const std::string& out_dir,
@@ -393,22 +337,15 @@ Result<SimSummary> Simulate(const SimConfig& c, const std::string& out_dir,
   if (!dig) {
     auto r = run(1, t_start, "survey.slog", 0.0, 1.0);
     if (!r) return r.error();
-    if (auto w =
-            WriteTerrainUtm(site.terrain, site.frame, (truth / "terrain.tif").string(), kGridCellM);
-        !w)
-      return w.error();
-    if (auto w = WriteTerrainLocal(site.terrain, (truth / "terrain_local.tif").string()); !w)
-      return w.error();
-    current = "terrain_local.tif";
+    auto w = WriteTerrainFiles(site.terrain, site.frame, truth.string(), "", kGridCellM);
+    if (!w) return w.error();
+    current = *w;
     site_json["end_time_s"] = r->t1;
   } else {
     auto r1 = run(1, t_start, "survey_1.slog", 0.0, 0.5);
     if (!r1) return r1.error();
-    if (auto w = WriteTerrainUtm(site.terrain, site.frame, (truth / "terrain_before.tif").string(),
-                                 kGridCellM);
+    if (auto w = WriteTerrainFiles(site.terrain, site.frame, truth.string(), "_before", kGridCellM);
         !w)
-      return w.error();
-    if (auto w = WriteTerrainLocal(site.terrain, (truth / "terrain_local_before.tif").string()); !w)
       return w.error();
     // The dig: a trench across the middle of the floor, 2 m deep, between the surveys.
     Excavation e;
@@ -427,59 +364,17 @@ Result<SimSummary> Simulate(const SimConfig& c, const std::string& out_dir,
         {"removed_volume_m3", summary.removed_volume_m3}};
     auto r2 = run(2, r1->t1 + 86400, "survey_2.slog", 0.5, 1.0);
     if (!r2) return r2.error();
-    if (auto w = WriteTerrainUtm(site.terrain, site.frame, (truth / "terrain_after.tif").string(),
-                                 kGridCellM);
-        !w)
-      return w.error();
-    if (auto w = WriteTerrainLocal(site.terrain, (truth / "terrain_local_after.tif").string()); !w)
-      return w.error();
-    current = "terrain_local_after.tif";
+    auto w = WriteTerrainFiles(site.terrain, site.frame, truth.string(), "_after", kGridCellM);
+    if (!w) return w.error();
+    current = *w;
     site_json["end_time_s"] = r2->t1;
   }
   if (auto cl = tum.Close(); !cl) return cl.error();
 
-  const auto& o = site.frame.origin();
-  const Mounts truth_mounts = TrueMounts(c.vehicle);
-  const Mounts believed = BelievedMounts(truth_mounts, c.misalign_deg, c.misalign_m);
-  site_json["scenario"] = c.scenario;
-  site_json["seed"] = c.seed;
-  site_json["origin"] = {{"lat_deg", o.lat_deg}, {"lon_deg", o.lon_deg}, {"h_m", o.height_m}};
-  site_json["vertical_datum"] = "origin ellipsoidal height; elevation = metres above it";
-  site_json["water_level_m"] = site.water_level_m;
-  site_json["projected_crs"] = "EPSG:" + std::to_string(UtmEpsg(o.lat_deg, o.lon_deg));
-  site_json["frames"] = {
-      {"map", "ENU at the origin (GeographicLib LocalCartesian), metres"},
-      {"body", "FRD: x forward, y starboard, z down"},
-      {"trajectory", "truth/trajectory.tum: t x y z qx qy qz qw = T_map_body, 100 Hz"}};
-  site_json["pit"] = {{"length_m", site.pit_length_m},
-                      {"width_m", site.pit_width_m},
-                      {"depth_m", site.pit_depth_m}};
-  site_json["terrain_source"] = site.terrain_source;
-  site_json["terrain_grid"] = {{"x0_m", site.terrain.x0()},
-                               {"y0_m", site.terrain.y0()},
-                               {"cell_m", site.terrain.cell()},
-                               {"nx", site.terrain.nx()},
-                               {"ny", site.terrain.ny()}};
+  site_json.update(SiteJson(c, site.frame, site.water_level_m,
+                            {site.pit_length_m, site.pit_width_m, site.pit_depth_m}, site.terrain,
+                            site.terrain_source));
   site_json["terrain_current"] = current;
-  site_json["vehicle"] = c.vehicle;
-  for (const auto& [name, m] : truth_mounts) site_json["extrinsics_true"][name] = MountJson(m);
-  for (const auto& [name, m] : believed) site_json["extrinsics_believed"][name] = MountJson(m);
-  site_json["misalign"] = {{"deg", c.misalign_deg}, {"m", c.misalign_m}};
-  site_json["noise"] = ConfigJson(c);
-  const Eigen::Vector3d mag = SiteMagneticFieldNed();
-  site_json["magnetic_field_ned_ut"] = {mag.x(), mag.y(), mag.z()};
-  site_json["water"] = {{"density_kgpm3", c.water.density_kgpm3},
-                        {"atmosphere_pa", c.water.atmosphere_pa},
-                        {"gravity_mps2", c.water.gravity_mps2},
-                        {"ssp_true",
-                         {{"depth_m", {0.0, c.water.ssp_knee_m}},
-                          {"speed_mps", {c.water.ssp_surface_mps, c.water.ssp_deep_mps}}}},
-                        {"ssp_logged_offset_mps", c.water.ssp_logged_offset_mps}};
-  if (c.vehicle == "hrov") {
-    const UsblTransceiver trx;
-    site_json["usbl_transceiver"] = {{"p_map_m", {trx.p_map.x(), trx.p_map.y(), trx.p_map.z()}},
-                                     {"heading_rad", trx.heading_rad}};
-  }
   site_json["surveys"] = surveys;
   std::ofstream out(truth / "site.json");
   out << site_json.dump(2) << "\n";

@@ -154,4 +154,15 @@ Result<TerrainGrid> ReadTerrainLocal(const std::string& path) {
   return grid;
 }
 
+Result<std::string> WriteTerrainFiles(const TerrainGrid& grid, const mapping::SiteFrame& site,
+                                      const std::string& dir, const std::string& suffix,
+                                      double cell_m) {
+  if (auto w = WriteTerrainUtm(grid, site, dir + "/terrain" + suffix + ".tif", cell_m); !w) {
+    return w.error();
+  }
+  const std::string local = "terrain_local" + suffix + ".tif";
+  if (auto w = WriteTerrainLocal(grid, dir + "/" + local); !w) return w.error();
+  return local;
+}
+
 }  // namespace strata::sim

@@ -40,5 +40,10 @@ Result<void> WriteTerrainUtm(const TerrainGrid& grid, const mapping::SiteFrame& 
 /// The local ENU grid itself (no CRS; geotransform in site metres), for `--base`.
 Result<void> WriteTerrainLocal(const TerrainGrid& grid, const std::string& path);
 Result<TerrainGrid> ReadTerrainLocal(const std::string& path);
+/// Both of the above into `dir`: terrain<suffix>.tif (UTM) and terrain_local<suffix>.tif.
+/// @return the local file's name.
+Result<std::string> WriteTerrainFiles(const TerrainGrid& grid, const mapping::SiteFrame& site,
+                                      const std::string& dir, const std::string& suffix,
+                                      double cell_m);
 
 }  // namespace strata::sim
