@@ -3,6 +3,8 @@
 # ingest .cpp files.
 add_subdirectory(log)
 add_library(strata_ingest STATIC
+  src/pose_trajectory.cpp
+  src/scan_prep.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)

@@ -89,26 +89,38 @@ RayPoint RayWalker::At(double depth_m) {
   return r;
 }
 
+RayPoint RayWalker::AtTime(double time_s) {
+  while (true) {
+    const double cos_top = std::sqrt(std::max(0.0, 1 - p_ * c_top_ * p_ * c_top_));
+    if (std::isinf(layer_bottom_) || std::fabs(g_) < 1e-12) {
+      // Constant speed: straight, dz = dt c cos(beta).
+      const double dz = std::max(0.0, time_s - top_.time_s) * c_top_ * std::max(cos_top, 1e-9);
+      if (std::isinf(layer_bottom_) || top_.depth_m + dz <= layer_bottom_)
+        return At(top_.depth_m + dz);
+    } else {
+      const RayPoint bottom = At(layer_bottom_);
+      if (bottom.time_s >= time_s) {
+        // Newton on depth: dt/dz = 1 / (c cos(beta)); t(z) is increasing and smooth here.
+        double z = top_.depth_m + (time_s - top_.time_s) / (bottom.time_s - top_.time_s) *
+                                      (layer_bottom_ - top_.depth_m);
+        RayPoint r = At(z);
+        for (int it = 0; it < 8 && std::fabs(r.time_s - time_s) > 1e-12; ++it) {
+          const double c = c_top_ + g_ * (z - top_.depth_m);
+          z = std::clamp(z + (time_s - r.time_s) * c * std::cos(beta_), top_.depth_m,
+                         layer_bottom_);
+          r = At(z);
+        }
+        return r;
+      }
+    }
+    top_ = At(layer_bottom_);
+    EnterLayer(layer_ + 1);
+  }
+}
+
 RayPoint PointAtTime(const SoundSpeedProfile& profile, double depth0_m, double beta0_rad,
                      double time_s) {
-  // Step down 1 m at a time until the time is passed, then bisect within that step,
-  // probing with copies of the walker positioned at the step's top.
-  RayWalker walker(profile, depth0_m, beta0_rad);
-  double lo = depth0_m;
-  constexpr double kStep = 1.0;
-  while (true) {
-    RayWalker probe = walker;
-    if (probe.At(lo + kStep).time_s >= time_s || !(time_s > 0)) break;
-    walker.At(lo + kStep);
-    lo += kStep;
-  }
-  double hi = lo + kStep;
-  for (int it = 0; it < 50 && hi - lo > 1e-7; ++it) {
-    const double mid = 0.5 * (lo + hi);
-    RayWalker probe = walker;
-    (probe.At(mid).time_s < time_s ? lo : hi) = mid;
-  }
-  return walker.At(0.5 * (lo + hi));
+  return RayWalker(profile, depth0_m, beta0_rad).AtTime(time_s);
 }
 
 }  // namespace strata::ingest

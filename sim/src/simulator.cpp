@@ -71,7 +71,7 @@ Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
   s.water_level_m = c.water_level_m;
   if (!c.terrain_path.empty()) {
     auto grid = LoadDemAsPit(c.terrain_path, c.pit_length_m + 2 * kPitMarginM,
-                             c.pit_width_m + 2 * kPitMarginM, c.pit_depth_m, c.water_level_m - 1.0,
+                             c.pit_width_m + 2 * kPitMarginM, c.pit_depth_m, c.water_level_m - 2.0,
                              kGridCellM);
     if (!grid) return grid.error();
     s.terrain = std::move(*grid);
@@ -85,8 +85,8 @@ Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
     p.margin_m = kPitMarginM;
     p.cell_m = kGridCellM;
     p.boulders = c.pit_length_m > 60 ? 6 : 2;
-    p.rim_elevation_m = c.water_level_m - 1.0;
-    p.max_elevation_m = c.water_level_m - 0.2;
+    p.rim_elevation_m = c.water_level_m - 2.0;  // deep enough for the boat to turn outside
+    p.max_elevation_m = c.water_level_m - 1.2;
     s.terrain = MakePit(p, c.seed);
     s.terrain_source = "parametric pit";
   }

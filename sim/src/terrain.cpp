@@ -120,7 +120,7 @@ TerrainGrid MakePit(const PitParams& p, uint64_t seed) {
     for (int i = 0; i < nx; ++i) {
       const double x = g.x0() + i * p.cell_m, y = g.y0() + j * p.cell_m;
       const double s = -RoundedRectSdf(x, y, hx, hy, 12.0);  // inward distance from the rim
-      double z = p.rim_elevation_m + (s > 0 ? profile(s) : 0.05 * (-s));  // shore rises outside
+      double z = p.rim_elevation_m + (s > 0 ? profile(s) : 0.02 * (-s));  // shore rises outside
       {
         const Eigen::Vector2d q(x, y), ab = ramp_b - ramp_a;
         const double f = std::clamp((q - ramp_a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);

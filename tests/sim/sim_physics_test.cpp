@@ -120,15 +120,15 @@ TEST(Terrain, RealDemBecomesAPitOfTheRequestedRelief) {
   const std::string path =
       std::string(STRATA_SOURCE_DIR) + "/../shared/data/terrain/pysheds_dem.tif";
   if (!std::ifstream(path)) GTEST_SKIP() << "shared data not found: " << path;
-  auto g = LoadDemAsPit(path, 125, 90, 27, -1.0, 0.5);
+  auto g = LoadDemAsPit(path, 125, 90, 27, -2.0, 0.5);
   ASSERT_TRUE(g.ok()) << g.error().message;
   const auto [lo, hi] = std::minmax_element(g->values().begin(), g->values().end());
-  // Relief scaled to 27 m below a top at -1 m; bilinear resampling onto the coarser site
+  // Relief scaled to 27 m below a top at -2 m; bilinear resampling onto the coarser site
   // grid can miss the single highest and lowest DEM cells by a little.
-  EXPECT_LE(*hi, -1.0 + 1e-4);
-  EXPECT_NEAR(*hi, -1.0, 0.5);
-  EXPECT_GE(*lo, -28.0 - 1e-4);
-  EXPECT_NEAR(*lo, -28.0, 0.5);
+  EXPECT_LE(*hi, -2.0 + 1e-4);
+  EXPECT_NEAR(*hi, -2.0, 0.5);
+  EXPECT_GE(*lo, -29.0 - 1e-4);
+  EXPECT_NEAR(*lo, -29.0, 0.5);
   EXPECT_EQ(g->nx(), 251);
   auto missing = LoadDemAsPit("/nonexistent.tif", 125, 90, 27, -1.0, 0.5);
   ASSERT_FALSE(missing.ok());
@@ -145,7 +145,7 @@ TEST(Terrain, PitHasItsDepthAndExcavationVolumeIsExact) {
   p.roughness_m = 0.0;
   TerrainGrid g = MakePit(p, 3);
   EXPECT_NEAR(g.Height(0, 0), p.rim_elevation_m - p.depth_m, 0.01);
-  EXPECT_NEAR(g.Height(-21, 0), p.rim_elevation_m + 0.05, 0.01);  // on the shore, 1 m out
+  EXPECT_NEAR(g.Height(-21, 0), p.rim_elevation_m + 0.02, 0.01);  // on the shore, 1 m out
   // A 2 m deep trench with vertical walls (side slope huge) of width 4 m along 10 m:
   // volume = 2 * 4 * 10 plus two half-disc ends 2 * pi * 2^2 / 2 = 80 + 8 pi.
   TerrainGrid before = g;

@@ -48,6 +48,10 @@ class RayWalker {
   RayWalker(const SoundSpeedProfile& profile, double depth0_m, double beta0_rad);
   /// The ray at `depth_m` (>= the last depth asked; >= depth0).
   RayPoint At(double depth_m);
+  /// The point reached after one-way time `time_s` (>= the time of the last point asked):
+  /// whole layers are skipped, then the depth is solved in the layer (exactly in a
+  /// constant-speed layer, by Newton's method in a gradient layer).
+  RayPoint AtTime(double time_s);
   /// Angle from the vertical at the last point asked.
   double beta() const { return beta_; }
 
@@ -62,7 +66,7 @@ class RayWalker {
 };
 
 /// The point a ray launched at (depth0, beta0) reaches after one-way time `time_s`
-/// (e.g. half a two-way travel time). Solved by walking layers, then bisection in depth.
+/// (e.g. half a two-way travel time): RayWalker(...).AtTime(time_s).
 RayPoint PointAtTime(const SoundSpeedProfile& profile, double depth0_m, double beta0_rad,
                      double time_s);
 

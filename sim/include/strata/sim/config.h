@@ -95,7 +95,7 @@ struct SimConfig {
   double pit_length_m = 40, pit_width_m = 30, pit_depth_m = 10;
   int pit_benches = 1;
   std::string terrain_path;  ///< --terrain: DEM GeoTIFF used instead of the pit
-  double water_level_m = 0;  ///< water surface above the datum (the rim is 1 m below it)
+  double water_level_m = 0;  ///< water surface above the datum (the rim is 2 m below it)
   // Survey
   double survey_inset_x_m = 0;  ///< survey box = pit box shrunk by these
   double survey_inset_y_m = 5;

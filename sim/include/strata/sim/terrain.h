@@ -44,12 +44,11 @@ class TerrainGrid {
 
 /// A submerged open-pit mine (all lengths in metres).
 struct PitParams {
-  double length_m = 125;  ///< along x (east)
-  double width_m = 90;    ///< along y (north)
-  double depth_m = 27;    ///< deepest floor below the rim
-  double rim_elevation_m =
-      -1.0;  ///< rim elevation (m above datum; the water level is 0 by default)
-  double max_elevation_m = -0.2;  ///< the shore is clamped here (stays under water)
+  double length_m = 125;          ///< along x (east)
+  double width_m = 90;            ///< along y (north)
+  double depth_m = 27;            ///< deepest floor below the rim
+  double rim_elevation_m = -2.0;  ///< m above the datum (the water level is 0 by default)
+  double max_elevation_m = -1.2;  ///< the shore is clamped here (stays under water)
   int benches = 3;                ///< terraces between rim and floor
   double wall_slope = 2.5;        ///< steep wall: rise / run of the bench faces
   double roughness_m = 0.25;      ///< multi-scale floor noise amplitude

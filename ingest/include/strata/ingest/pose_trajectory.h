@@ -1,0 +1,47 @@
+/// @file pose_trajectory.h
+/// @brief Timed poses T_map_body (the TUM trajectory contract of DESIGN.md section 2),
+/// interpolated on SE(3).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "strata/result.h"
+
+namespace strata::ingest {
+
+/// A rigid pose: body origin in map ENU and the rotation body (FRD) -> map.
+struct Pose {
+  Eigen::Vector3d p_map = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q_map_body = Eigen::Quaterniond::Identity();
+};
+
+/// Poses sorted by time. Immutable after construction; thread-safe.
+class PoseTrajectory {
+ public:
+  /// `t_s` strictly increasing, same size as `poses`. @throw std::invalid_argument otherwise.
+  PoseTrajectory(std::vector<double> t_s, std::vector<Pose> poses);
+  PoseTrajectory() = default;
+
+  /// Reads `t x y z qx qy qz qw` lines ('#' comments allowed). Errors name the line:
+  /// kIo, kInvalidArgument (bad number, non-unit quaternion, time not increasing).
+  static Result<PoseTrajectory> ReadTum(const std::string& path);
+
+  /// The pose at `t_s`: linear in position, slerp in rotation between the neighbouring
+  /// samples. nullopt outside [front, back] or across a gap longer than `max_gap_s`.
+  std::optional<Pose> At(double t_s, double max_gap_s = 1.0) const;
+
+  size_t size() const { return t_.size(); }
+  double front_time() const { return t_.front(); }
+  double back_time() const { return t_.back(); }
+  const std::vector<double>& times() const { return t_; }
+  const std::vector<Pose>& poses() const { return poses_; }
+
+ private:
+  std::vector<double> t_;
+  std::vector<Pose> poses_;
+};
+
+}  // namespace strata::ingest
