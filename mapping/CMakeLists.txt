@@ -3,12 +3,14 @@
 add_subdirectory(base)
 add_library(strata_mapping STATIC
   src/frames.cpp
-  src/site_frame.cpp)
+  src/site_frame.cpp
+  src/tsdf_volume.cpp
+  src/heightmap.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping
-  PUBLIC strata::base Eigen3::Eigen
+  PUBLIC strata::base Eigen3::Eigen OpenVDB::openvdb TBB::tbb
   PRIVATE strata_warnings ${GeographicLib_LIBRARIES}
-          OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
+          draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
           SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB)
 target_include_directories(strata_mapping PRIVATE ${GeographicLib_INCLUDE_DIRS})

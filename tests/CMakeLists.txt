@@ -10,7 +10,7 @@ endfunction()
 
 strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)
 strata_test(ingest_sim_test SOURCES ingest/scan_prep_test.cpp LIBS strata::ingest strata::sim)
-strata_test(mapping_test SOURCES mapping/frames_test.cpp LIBS strata::mapping)
+strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp LIBS strata::mapping)
 strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
   LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer
        GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB Boost::headers Threads::Threads
@@ -25,3 +25,5 @@ add_dependencies(apps_test strata)
 strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
   LIBS strata::sim strata::ingest GDAL::GDAL nlohmann_json::nlohmann_json)
 target_compile_definitions(sim_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+strata_test(mapping_sim_test SOURCES mapping/tsdf_sim_test.cpp
+  LIBS strata::mapping strata::ingest strata::sim)

@@ -1,0 +1,29 @@
+/// @file heightmap.h
+/// @brief The TSDF's top surface as a height grid (topmost zero crossing per column).
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+#include "strata/mapping/tsdf_volume.h"
+
+namespace strata::mapping {
+
+/// Heights on the voxel columns of a TSDF: cell (i, j) is the column of voxels
+/// (i0 + i, j0 + j, *), centred at ((i0 + i) * voxel, (j0 + j) * voxel) in map ENU.
+struct Heightmap {
+  int i0 = 0, j0 = 0, nx = 0, ny = 0;
+  double cell_m = 0;
+  std::vector<float> z_m;     ///< elevation of the surface, NaN where none was observed
+  std::vector<float> weight;  ///< smaller of the two voxel weights at the crossing
+  float at(int i, int j) const { return z_m[static_cast<size_t>(j) * nx + i]; }
+  double x(int i) const { return (i0 + i) * cell_m; }
+  double y(int j) const { return (j0 + j) * cell_m; }
+};
+
+/// Per column, the topmost crossing from D > 0 (in front) to D <= 0 (behind) between two
+/// vertically adjacent voxels that both have weight >= `min_weight`, linearly
+/// interpolated. Low-weight voxels (outliers, eroded surfaces) are ignored.
+Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight);
+
+}  // namespace strata::mapping

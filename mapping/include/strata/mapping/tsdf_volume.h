@@ -1,0 +1,96 @@
+/// @file tsdf_volume.h
+/// @brief Sparse truncated signed distance field on OpenVDB, with change over time.
+///
+/// Two grids of the same topology: signed distance D (metres, positive in front of the
+/// surface, i.e. towards the sensor, clamped to +-truncation) and weight W. Update per
+/// observed voxel: the weighted running average D <- (W D + w d) / (W + w),
+/// W <- min(W + w, w_max) (Curless & Levoy 1996).
+///
+/// Change over time (the mine is dug): a ray that passes through voxels the map holds as
+/// solid (D <= 0) in a band ahead of its own surface is free-space evidence against
+/// them: their weight is eroded by carve_erosion * w per ray, and they drop out when it
+/// reaches zero. The band is carve_band_m (a few truncation widths), not the whole water
+/// column, so that the cost stays bounded and distant surfaces are not eroded by grazing
+/// rays. Free space is tested against the map as it was before the batch. Voxels of low
+/// weight are filtered by the products.
+///
+/// Integration strategy: a batch of scans is turned into voxel samples in parallel (one
+/// task per block of rays, DDA through the band), the samples are sorted by leaf node
+/// and then by (ray, step), new leaves are created serially, and the leaves are updated
+/// in parallel, one task per leaf, so no two threads write one leaf and the result is
+/// the same for any thread count.
+#pragma once
+
+#include <openvdb/openvdb.h>
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+namespace strata::mapping {
+
+/// Volume settings (store settings; defaults for sonar).
+struct TsdfConfig {
+  double voxel_m = 0.10;
+  double truncation_m = 0.50;
+  float w_max = 64.0f;
+  double carve_band_m = 3.0;   ///< free-space band ahead of the truncation band
+  float carve_erosion = 2.0f;  ///< weight removed per free-space ray, times the ray's weight
+  /// @return false with a reason if a field is out of range.
+  bool IsValid(std::string* why) const;
+};
+
+/// One scan for integration: points in the map frame seen from one origin.
+struct ScanView {
+  Eigen::Vector3d origin_map;
+  const std::vector<Eigen::Vector3f>* points_map = nullptr;
+  float weight = 1.0f;  ///< per-sensor weight factor
+};
+
+/// The leaf nodes (8^3 voxels) an integration changed: their origins (sorted, unique)
+/// and the bounding box of the changed voxels, in index space.
+struct ChangeSet {
+  std::vector<openvdb::Coord> leaves;
+  openvdb::CoordBBox bbox;
+  bool empty() const { return leaves.empty(); }
+  void Merge(const ChangeSet& other);
+};
+
+struct IntegrationStats {
+  uint64_t rays = 0;
+  uint64_t surface_updates = 0;  ///< voxel updates in the truncation band
+  uint64_t carved = 0;           ///< solid voxels eroded by free space
+  uint64_t removed = 0;          ///< of those, dropped (weight reached zero)
+};
+
+/// Not thread-safe for concurrent writes; one writer (ingest). Reads of the grids are
+/// safe while no integration runs.
+class TsdfVolume {
+ public:
+  /// @throw std::invalid_argument if `config` is invalid.
+  explicit TsdfVolume(const TsdfConfig& config = {});
+
+  /// Ray model: every point of every scan is a ray from its scan's origin.
+  IntegrationStats IntegrateRays(const std::vector<ScanView>& scans);
+
+  /// The changes since the last call (then cleared).
+  ChangeSet TakeChanges();
+
+  const TsdfConfig& config() const { return config_; }
+  openvdb::FloatGrid::ConstPtr sdf() const { return sdf_; }
+  openvdb::FloatGrid::ConstPtr weight() const { return weight_; }
+  /// Index coordinate of the voxel containing a map point.
+  openvdb::Coord VoxelOf(const Eigen::Vector3d& p_map) const;
+  /// Centre of a voxel in the map frame.
+  Eigen::Vector3d CenterOf(const openvdb::Coord& ijk) const;
+  /// Active voxels, and their memory (both grids), bytes.
+  uint64_t ActiveVoxels() const;
+  uint64_t MemoryBytes() const;
+
+ private:
+  TsdfConfig config_;
+  openvdb::FloatGrid::Ptr sdf_, weight_;
+  ChangeSet pending_;
+};
+
+}  // namespace strata::mapping

@@ -1,0 +1,144 @@
+// The TSDF against analytic surfaces: plane, step, weight cap, carving, determinism.
+#include "strata/mapping/tsdf_volume.h"
+
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+
+#include "strata/mapping/heightmap.h"
+
+namespace strata::mapping {
+namespace {
+
+/// A downward fan of rays from `origin` onto the horizontal plane z = `floor_z`
+/// (optionally a step: z = step_z where x > 0), points on a square of half size `half`.
+std::vector<Eigen::Vector3f> Floor(const Eigen::Vector3d& origin, double floor_z, double half,
+                                   double spacing, double step_z = NAN) {
+  std::vector<Eigen::Vector3f> pts;
+  for (double x = -half; x <= half + 1e-9; x += spacing) {
+    for (double y = -half; y <= half + 1e-9; y += spacing) {
+      const double z = (!std::isnan(step_z) && x > 0) ? step_z : floor_z;
+      pts.emplace_back(origin.x() + x, origin.y() + y, z);
+    }
+  }
+  return pts;
+}
+
+TEST(Tsdf, PlaneSeenHeadOnGivesTheExactSignedDistance) {
+  TsdfVolume v;
+  // One ray straight down through the column of voxel (0, 0): distance along the ray is
+  // the distance to the plane z = 0.03.
+  const std::vector<Eigen::Vector3f> pts = {Eigen::Vector3f(0.0f, 0.0f, 0.03f)};
+  const Eigen::Vector3d o0(0.0, 0.0, 10.0);
+  v.IntegrateRays({{o0, &pts, 1.0f}});
+  auto acc = v.sdf()->getConstAccessor();
+  for (int k = -4; k <= 5; ++k) {            // |k * 0.1 - 0.03| <= truncation 0.5
+    const double expected = k * 0.1 - 0.03;  // + above the plane (towards the sensor)
+    float d = 0;
+    ASSERT_TRUE(acc.probeValue(openvdb::Coord(0, 0, k), d)) << k;
+    EXPECT_NEAR(d, expected, 1e-5) << k;
+  }
+  float d = 0;
+  EXPECT_FALSE(acc.probeValue(openvdb::Coord(0, 0, -5), d));  // behind the band
+}
+
+TEST(Tsdf, StepSurfaceIsExtractedAtBothLevels) {
+  TsdfVolume v;
+  const Eigen::Vector3d o(0, 0, 5);
+  const auto pts = Floor(o, -2.0, 3.0, 0.05, -1.0);
+  for (int pass = 0; pass < 3; ++pass) v.IntegrateRays({{o, &pts, 1.0f}});
+  const Heightmap h = ExtractTopSurface(v, 2.0f);
+  int checked = 0;
+  for (int j = 0; j < h.ny; ++j) {
+    for (int i = 0; i < h.nx; ++i) {
+      const double x = h.x(i), y = h.y(j);
+      if (std::fabs(x) > 2.5 || std::fabs(y) > 2.5 || std::fabs(x) < 0.3) continue;
+      ASSERT_FALSE(std::isnan(h.at(i, j))) << x << " " << y;
+      // The along-ray distance of oblique rays differs from the true distance by a
+      // fraction of a voxel near the surface.
+      EXPECT_NEAR(h.at(i, j), x > 0 ? -1.0 : -2.0, 0.03) << x << " " << y;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 1500);
+}
+
+TEST(Tsdf, WeightsCapAtWMax) {
+  TsdfConfig c;
+  c.w_max = 10;
+  TsdfVolume v(c);
+  const Eigen::Vector3d o(0, 0, 3);
+  const auto pts = Floor(o, 0.0, 0.5, 0.1);
+  for (int pass = 0; pass < 25; ++pass) v.IntegrateRays({{o, &pts, 1.0f}});
+  float w_max = 0;
+  for (auto it = v.weight()->cbeginValueOn(); it; ++it) w_max = std::max(w_max, *it);
+  EXPECT_EQ(w_max, 10.0f);
+}
+
+TEST(Tsdf, FreeSpaceErodesADugFloorInOnePass) {
+  TsdfVolume v;
+  const Eigen::Vector3d o(0, 0, 10);
+  const auto before = Floor(o, 0.0, 4.0, 0.1);
+  const auto after = Floor(o, -2.0, 4.0, 0.1);  // 2 m dug away
+  for (int pass = 0; pass < 3; ++pass) v.IntegrateRays({{o, &before, 1.0f}});
+  // The same coverage after the dig as before it ("one survey pass over it").
+  IntegrationStats s;
+  for (int pass = 0; pass < 3; ++pass) {
+    const IntegrationStats p = v.IntegrateRays({{o, &after, 1.0f}});
+    s.carved += p.carved;
+    s.removed += p.removed;
+  }
+  EXPECT_GT(s.carved, 0u);
+  EXPECT_GT(s.removed, 0u);
+  const Heightmap h1 = ExtractTopSurface(v, 1.0f);
+  int deeper = 0, total = 0;
+  for (int j = 0; j < h1.ny; ++j) {
+    for (int i = 0; i < h1.nx; ++i) {
+      if (std::fabs(h1.x(i)) > 3 || std::fabs(h1.y(j)) > 3) continue;
+      ++total;
+      if (!std::isnan(h1.at(i, j)) && std::fabs(h1.at(i, j) + 2.0) < 0.05) ++deeper;
+    }
+  }
+  EXPECT_EQ(deeper, total);
+}
+
+TEST(Tsdf, SameResultForAnyThreadCountAndChangesAreTracked) {
+  const Eigen::Vector3d o(0.3, -0.2, 8);
+  const auto pts = Floor(o, -1.0, 5.0, 0.07, -0.4);
+  auto run = [&](int threads) {
+    TsdfVolume v;
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      for (int pass = 0; pass < 2; ++pass)
+        v.IntegrateRays({{o, &pts, 1.0f}, {o + Eigen::Vector3d(1, 0, 0), &pts, 0.5f}});
+    });
+    return v;
+  };
+  TsdfVolume a = run(1), b = run(2);
+  ASSERT_EQ(a.ActiveVoxels(), b.ActiveVoxels());
+  auto acc_b = b.sdf()->getConstAccessor();
+  auto wb = b.weight()->getConstAccessor();
+  auto wa = a.weight()->getConstAccessor();
+  for (auto it = a.sdf()->cbeginValueOn(); it; ++it) {
+    ASSERT_EQ(*it, acc_b.getValue(it.getCoord()));
+    ASSERT_EQ(wa.getValue(it.getCoord()), wb.getValue(it.getCoord()));
+  }
+  // Every active voxel is inside a reported leaf and inside the reported bbox.
+  const ChangeSet cs = a.TakeChanges();
+  EXPECT_FALSE(cs.empty());
+  for (auto it = a.sdf()->cbeginValueOn(); it; ++it) {
+    const openvdb::Coord c = it.getCoord();
+    EXPECT_TRUE(cs.bbox.isInside(c));
+    EXPECT_TRUE(std::binary_search(cs.leaves.begin(), cs.leaves.end(), c & ~7,
+                                   [](const openvdb::Coord& x, const openvdb::Coord& y) {
+                                     return x.x() != y.x()   ? x.x() < y.x()
+                                            : x.y() != y.y() ? x.y() < y.y()
+                                                             : x.z() < y.z();
+                                   }));
+  }
+  EXPECT_TRUE(a.TakeChanges().empty());
+}
+
+}  // namespace
+}  // namespace strata::mapping
