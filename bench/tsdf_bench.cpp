@@ -1,0 +1,124 @@
+// TSDF integration throughput on the bejanca survey (true poses), side by side:
+//   baseline: each point's ray marched voxel by voxel through the truncation band, one
+//             thread, one accessor, weighted average with a cap (the VDBFusion method);
+//   strata:   TsdfVolume::IntegrateRays in batches of 100 pings, with and without the
+//             change-over-time carving band.
+// Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "strata/ingest/log_reader.h"
+#include "strata/ingest/scan_prep.h"
+#include "strata/mapping/tsdf_volume.h"
+#include "strata/sim/simulator.h"
+
+namespace {
+
+using namespace strata;
+namespace fs = std::filesystem;
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// VDBFusion-style integration (PRBonn/vdbfusion VDBVolume::Integrate): march the band.
+void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
+                       const std::vector<ingest::PreparedScan>& scans, double vs, double trunc,
+                       float w_max) {
+  auto acc = sdf.getAccessor();
+  auto wacc = weights.getAccessor();
+  for (const auto& scan : scans) {
+    const Eigen::Vector3d o = scan.origin_map;
+    for (const auto& pf : scan.points_map) {
+      const Eigen::Vector3d p = pf.cast<double>();
+      const double r = (p - o).norm();
+      const Eigen::Vector3d u = (p - o) / r;
+      // Step through the band at voxel resolution (the original uses a DDA over the
+      // segment [p - trunc u, p + trunc u]; fixed steps of one voxel are equivalent here).
+      for (double s = r - trunc; s <= r + trunc; s += vs) {
+        const Eigen::Vector3d q = o + s * u;
+        const openvdb::Coord ijk(static_cast<int>(std::floor(q.x() / vs + 0.5)),
+                                 static_cast<int>(std::floor(q.y() / vs + 0.5)),
+                                 static_cast<int>(std::floor(q.z() / vs + 0.5)));
+        const Eigen::Vector3d c = Eigen::Vector3d(ijk.x(), ijk.y(), ijk.z()) * vs;
+        const double d = r - (c - o).dot(u);
+        if (d < -trunc) continue;
+        const float tsdf = static_cast<float>(std::min(trunc, d));
+        const float w = wacc.getValue(ijk);
+        const float w_new = w + 1.0f;
+        acc.setValue(ijk, (acc.getValue(ijk) * w + tsdf) / w_new);
+        wacc.setValue(ijk, std::min(w_new, w_max));
+      }
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string scenario = argc > 1 ? argv[1] : "bejanca";
+  const fs::path dir =
+      fs::temp_directory_path() / ("strata-tsdf-bench-" + std::to_string(getpid()));
+  sim::SimConfig c;
+  if (!sim::ScenarioConfig(scenario, c)) return 2;
+  if (auto s = sim::Simulate(c, dir.string()); !s) {
+    std::fprintf(stderr, "%s\n", s.error().message.c_str());
+    return 1;
+  }
+  auto traj = ingest::PoseTrajectory::ReadTum((dir / "truth/trajectory.tum").string());
+  auto reader = ingest::LogReader::Open((dir / "survey.slog").string());
+  if (!traj || !reader) return 1;
+  ingest::ScanPreparer prep((*reader)->header());
+  std::vector<ingest::PreparedScan> scans;
+  proto::LogRecord r;
+  auto t0 = std::chrono::steady_clock::now();
+  while (*(*reader)->Next(r)) {
+    if (r.has_sound_speed_profile()) (void)prep.UseProfile(r.sound_speed_profile());
+    if (!r.has_multibeam()) continue;
+    if (const auto pose = traj->At(r.t())) scans.push_back(prep.Prepare(r, *pose));
+  }
+  const double t_prep = Seconds(t0);
+  uint64_t points = 0;
+  for (const auto& s : scans) points += s.points_map.size();
+  std::printf("%s: %zu pings, %llu points; scan preparation (read + ray trace) %.2f s\n",
+              scenario.c_str(), scans.size(), static_cast<unsigned long long>(points), t_prep);
+  std::printf("%-34s %10s %12s %14s %12s\n", "integrator (0.10 m / 0.50 m)", "seconds", "points/s",
+              "active voxels", "bytes/voxel");
+
+  {
+    openvdb::initialize();
+    auto sdf = openvdb::FloatGrid::create(0.5f);
+    auto w = openvdb::FloatGrid::create(0.0f);
+    t0 = std::chrono::steady_clock::now();
+    BaselineIntegrate(*sdf, *w, scans, 0.10, 0.50, 64.0f);
+    const double t = Seconds(t0);
+    const auto n = sdf->activeVoxelCount();
+    std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", "baseline (band march, 1 thread)", t,
+                points / t, static_cast<unsigned long long>(n),
+                double(sdf->memUsage() + w->memUsage()) / n);
+  }
+  for (double band : {0.0, 3.0}) {
+    mapping::TsdfConfig config;
+    config.carve_band_m = band;
+    mapping::TsdfVolume volume(config);
+    t0 = std::chrono::steady_clock::now();
+    for (size_t i = 0; i < scans.size(); i += 100) {
+      std::vector<mapping::ScanView> views;
+      for (size_t k = i; k < std::min(scans.size(), i + 100); ++k) {
+        views.push_back({scans[k].origin_map, &scans[k].points_map, 1.0f});
+      }
+      volume.IntegrateRays(views);
+    }
+    const double t = Seconds(t0);
+    const auto n = volume.ActiveVoxels();
+    char name[64];
+    std::snprintf(name, sizeof name, "strata rays, carve band %.1f m", band);
+    std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", name, t, points / t,
+                static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n);
+  }
+  fs::remove_all(dir);
+  return 0;
+}
