@@ -1,7 +1,7 @@
 // TSDF integration throughput on the bejanca survey (true poses), side by side:
 //   baseline: each point's ray marched voxel by voxel through the truncation band, one
 //             thread, one accessor, weighted average with a cap (the VDBFusion method);
-//   strata:   TsdfVolume::IntegrateRays in batches of 100 pings, with and without the
+//   strata:   TsdfVolume::IntegrateRays in batches of kBatch pings, with and without the
 //             change-over-time carving band.
 // Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
 #include <unistd.h>
@@ -58,6 +58,8 @@ void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
 
 }  // namespace
 
+constexpr size_t kBatch = 600;  // pings per integration call (one minute of data)
+
 int main(int argc, char** argv) {
   const std::string scenario = argc > 1 ? argv[1] : "bejanca";
   const fs::path dir =
@@ -105,9 +107,9 @@ int main(int argc, char** argv) {
     config.carve_band_m = band;
     mapping::TsdfVolume volume(config);
     t0 = std::chrono::steady_clock::now();
-    for (size_t i = 0; i < scans.size(); i += 100) {
+    for (size_t i = 0; i < scans.size(); i += kBatch) {
       std::vector<mapping::ScanView> views;
-      for (size_t k = i; k < std::min(scans.size(), i + 100); ++k) {
+      for (size_t k = i; k < std::min(scans.size(), i + kBatch); ++k) {
         views.push_back({scans[k].origin_map, &scans[k].points_map, 1.0f});
       }
       volume.IntegrateRays(views);

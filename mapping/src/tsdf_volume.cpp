@@ -7,24 +7,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <numeric>
 #include <stdexcept>
 
 namespace strata::mapping {
 namespace {
 
 using Leaf = openvdb::FloatGrid::TreeType::LeafNodeType;
-
-/// One voxel update produced by a ray.
-struct Sample {
-  uint64_t leaf_key;  // leaf origin packed for sorting (LeafKey)
-  uint64_t order;     // ray << 16 | step: the order updates are applied in
-  openvdb::Coord ijk;
-  float d;     // signed distance along the ray, metres (surface samples)
-  float w;     // weight
-  bool carve;  // free-space sample
-};
-
-openvdb::Coord LeafOrigin(const openvdb::Coord& c) { return c & ~(Leaf::DIM - 1); }
 
 /// Leaf origin as one sortable integer: 21 bits per axis of coord >> 3, offset to be
 /// non-negative (covers +-8.4e6 voxels, 840 km at 0.1 m). Ordered like LeafLess.
@@ -36,19 +25,34 @@ uint64_t LeafKey(const openvdb::Coord& c) {
   return part(c.x()) << 42 | part(c.y()) << 21 | part(c.z());
 }
 
+/// Origin (first voxel) of the leaf with leaf-resolution coordinates `leaf`.
+openvdb::Coord LeafCoordToOrigin(const openvdb::Coord& leaf) {
+  constexpr int n = Leaf::DIM;
+  return {leaf.x() * n, leaf.y() * n, leaf.z() * n};
+}
+
+openvdb::Coord LeafOriginOfKey(uint64_t key) {
+  constexpr int64_t kBias = int64_t{1} << 20;
+  const auto axis = [](uint64_t v) {
+    return static_cast<int>((static_cast<int64_t>(v & 0x1FFFFF) - kBias) * 8);
+  };
+  return {axis(key >> 42), axis(key >> 21), axis(key)};
+}
+
 bool LeafLess(const openvdb::Coord& a, const openvdb::Coord& b) {
   if (a.x() != b.x()) return a.x() < b.x();
   if (a.y() != b.y()) return a.y() < b.y();
   return a.z() < b.z();
 }
 
-/// Amanatides & Woo (1987) voxel traversal of the segment [s0, s1] of the ray o + s u
-/// (metres), calling f(ijk) for each voxel; stops early if f returns false.
+/// Amanatides & Woo (1987) traversal of the segment [s0, s1] of the ray o + s u (metres)
+/// through cells of size `vs`, cell i spanning [i - shift, i + 1 - shift) in units of vs;
+/// calls f(ijk) per cell and stops early if f returns false. Voxels: shift 0.5 (OpenVDB
+/// voxel centres at integers). Leaves of 8 voxels: size 8 vs, shift 0.5 / 8.
 template <class F>
 void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1, double vs,
-              F&& f) {
-  // Shifted index space: voxel i spans [i, i + 1) (OpenVDB voxel centres at integers).
-  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(0.5);
+              F&& f, double shift = 0.5) {
+  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(shift);
   openvdb::Coord ijk(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
                      static_cast<int>(std::floor(q0.z())));
   int step[3];
@@ -140,134 +144,172 @@ ChangeSet TsdfVolume::TakeChanges() {
 
 IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   const double vs = config_.voxel_m, trunc = config_.truncation_m, band = config_.carve_band_m;
-  // Rays of the batch, numbered in scan order (the order updates are applied in).
-  std::vector<std::pair<uint32_t, uint32_t>> rays;  // (scan, point)
-  for (uint32_t s = 0; s < scans.size(); ++s) {
-    if (!scans[s].points_map) continue;
-    for (uint32_t i = 0; i < scans[s].points_map->size(); ++i) rays.emplace_back(s, i);
-  }
   IntegrationStats stats;
+
+  // Rays of the batch in scan order, each with its segment and the tile of its hit.
+  // Tiles are columns of kTile x kTile leaves, wider than any ray's band reaches, so a
+  // ray writes only into its own tile and the 8 around it.
+  const int tile_leaves = static_cast<int>(std::ceil((band + 2 * trunc) / (Leaf::DIM * vs))) + 1;
+  struct Ray {
+    Eigen::Vector3d o, u;
+    double range, s_carve, s_surface, s_end;
+    float w;
+    int tx, ty;
+  };
+  std::vector<Ray> rays;
+  for (const ScanView& scan : scans) {
+    if (!scan.points_map) continue;
+    for (const auto& pf : *scan.points_map) {
+      const Eigen::Vector3d p = pf.cast<double>();
+      const double r = (p - scan.origin_map).norm();
+      if (!p.allFinite() || !(r > vs)) continue;
+      const auto tile = [&](double x) {
+        return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
+      };
+      rays.push_back({scan.origin_map, (p - scan.origin_map) / r, r,
+                      std::max(0.0, r - trunc - band), std::max(0.0, r - trunc), r + trunc,
+                      scan.weight, tile(p.x()), tile(p.y())});
+    }
+  }
   stats.rays = rays.size();
   if (rays.empty()) return stats;
 
-  // 1. Samples, in parallel over blocks of rays. The grids are only read here; a
-  // free-space sample is kept only where the map (before this batch) holds a solid voxel.
-  tbb::enumerable_thread_specific<std::vector<Sample>> local;
-  tbb::enumerable_thread_specific<openvdb::FloatGrid::ConstAccessor> sdf_readers(
-      [this] { return static_cast<const openvdb::FloatGrid&>(*sdf_).getConstAccessor(); });
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 1024), [&](const auto& range) {
-    auto& out = local.local();
-    auto& reader = sdf_readers.local();
-    for (size_t r = range.begin(); r != range.end(); ++r) {
-      const ScanView& scan = scans[rays[r].first];
-      const Eigen::Vector3d o = scan.origin_map;
-      const Eigen::Vector3d p = (*scan.points_map)[rays[r].second].cast<double>();
-      const double range_m = (p - o).norm();
-      if (!(range_m > vs) || !p.allFinite()) continue;
-      const Eigen::Vector3d u = (p - o) / range_m;
-      uint16_t step = 0;
-      Traverse(o, u, std::max(0.0, range_m - trunc - band), range_m + trunc, vs,
-               [&](const openvdb::Coord& ijk) {
-                 const double sdf = range_m - (CenterOf(ijk) - o).dot(u);  // + in front
-                 if (sdf < -trunc) return false;
-                 const bool carve = sdf > trunc;
-                 float held = 0;
-                 if (carve && !(reader.probeValue(ijk, held) && held <= 0)) {
-                   ++step;
-                   return true;
-                 }
-                 out.push_back({LeafKey(ijk), uint64_t{r} << 16 | step++, ijk,
-                                static_cast<float>(carve ? trunc : sdf), scan.weight, carve});
-                 return true;
-               });
+  // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution),
+  //    created serially (the only topology change).
+  tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 512), [&](const auto& range) {
+    auto& out = needed.local();
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const Ray& ray = rays[i];
+      Traverse(
+          ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM,
+          [&](const openvdb::Coord& leaf) {
+            out.push_back(LeafKey(LeafCoordToOrigin(leaf)));
+            return true;
+          },
+          0.5 / Leaf::DIM);
     }
   });
-  std::vector<Sample> samples;
-  size_t total = 0;
-  for (const auto& v : local) total += v.size();
-  samples.reserve(total);
-  for (auto& v : local) samples.insert(samples.end(), v.begin(), v.end());
-  local.clear();
+  std::vector<uint64_t> leaf_keys;
+  for (auto& v : needed) leaf_keys.insert(leaf_keys.end(), v.begin(), v.end());
+  tbb::parallel_sort(leaf_keys.begin(), leaf_keys.end());
+  leaf_keys.erase(std::unique(leaf_keys.begin(), leaf_keys.end()), leaf_keys.end());
+  for (uint64_t key : leaf_keys) {
+    const openvdb::Coord origin = LeafOriginOfKey(key);
+    sdf_->tree().touchLeaf(origin);
+    weight_->tree().touchLeaf(origin);
+  }
 
-  // 2. Sort by leaf, then by (ray, step): a total order, so the result is deterministic.
-  tbb::parallel_sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) {
-    return a.leaf_key != b.leaf_key ? a.leaf_key < b.leaf_key : a.order < b.order;
+  // 2. Rays by tile (stable: batch order within a tile), tiles by colour (tx mod 3,
+  //    ty mod 3). Tiles of one colour are 3 tiles apart, so their rays never write the
+  //    same leaf: each colour's tiles run in parallel, the colours one after another.
+  //    The order of updates is fixed by the data, so the result does not depend on the
+  //    number of threads.
+  std::vector<uint32_t> order(rays.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
+    return rays[a].tx != rays[b].tx ? rays[a].tx < rays[b].tx : rays[a].ty < rays[b].ty;
   });
-
-  // 3. Leaf groups; create the leaves that surface samples need (serially: topology).
-  struct Group {
+  struct Tile {
     size_t begin, end;
-    Leaf *sdf = nullptr, *weight = nullptr;
+    int color;
   };
-  std::vector<Group> groups;
-  for (size_t i = 0; i < samples.size();) {
+  std::vector<Tile> tiles;
+  for (size_t i = 0; i < order.size();) {
     size_t j = i;
-    const openvdb::Coord origin = LeafOrigin(samples[i].ijk);
-    bool surface = false;
-    while (j < samples.size() && samples[j].leaf_key == samples[i].leaf_key)
-      surface |= !samples[j++].carve;
-    Group g{i, j};
-    if (surface) {
-      g.sdf = sdf_->tree().touchLeaf(origin);
-      g.weight = weight_->tree().touchLeaf(origin);
-    } else {
-      g.sdf = sdf_->tree().probeLeaf(origin);
-      g.weight = weight_->tree().probeLeaf(origin);
-    }
-    if (g.sdf && g.weight) groups.push_back(g);
+    const Ray& first = rays[order[i]];
+    while (j < order.size() && rays[order[j]].tx == first.tx && rays[order[j]].ty == first.ty) ++j;
+    const int cx = ((first.tx % 3) + 3) % 3, cy = ((first.ty % 3) + 3) % 3;
+    tiles.push_back({i, j, cx * 3 + cy});
     i = j;
   }
 
-  // 4. Update the leaves in parallel, one task per leaf.
   const float w_max = config_.w_max, erosion = config_.carve_erosion;
   const float ftrunc = static_cast<float>(trunc);
-  std::vector<uint8_t> changed(groups.size(), 0);
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0};
-  tbb::parallel_for(size_t{0}, groups.size(), [&](size_t gi) {
-    const Group& g = groups[gi];
-    uint64_t n_surface = 0, n_carved = 0, n_removed = 0;
-    for (size_t k = g.begin; k < g.end; ++k) {
-      const Sample& s = samples[k];
-      const openvdb::Index off = Leaf::coordToOffset(s.ijk);
-      const bool on = g.sdf->isValueOn(off);
-      const float D = g.sdf->getValue(off), W = on ? g.weight->getValue(off) : 0.0f;
-      if (!s.carve) {
-        // Weighted running average, weight capped (Curless & Levoy 1996, eq. 5-6).
-        const float w_new = W + s.w;
-        g.sdf->setValueOn(off, W > 0 ? (W * D + s.w * s.d) / w_new : s.d);
-        g.weight->setValueOn(off, std::min(w_new, w_max));
-        ++n_surface;
-      } else if (on && W > 0 && D <= 0) {
-        // Free space through a voxel held solid: erode it.
-        const float w_left = W - erosion * s.w;
-        ++n_carved;
-        if (w_left <= 0) {
-          g.sdf->setValueOff(off, ftrunc);
-          g.weight->setValueOff(off, 0.0f);
-          ++n_removed;
-        } else {
-          g.weight->setValueOn(off, w_left);
-        }
-      } else {
-        continue;
-      }
-      changed[gi] = 1;
+  tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
+  tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
+  for (int color = 0; color < 9; ++color) {
+    std::vector<size_t> mine;
+    for (size_t t = 0; t < tiles.size(); ++t) {
+      if (tiles[t].color == color) mine.push_back(t);
     }
-    surface_updates += n_surface;
-    carved += n_carved;
-    removed += n_removed;
-  });
+    tbb::parallel_for(size_t{0}, mine.size(), [&](size_t m) {
+      const Tile& tile = tiles[mine[m]];
+      auto sdf_acc = sdf_->getAccessor();
+      auto w_acc = weight_->getAccessor();
+      auto& leaves = touched.local();
+      auto& bbox = touched_bbox.local();
+      uint64_t n_surface = 0, n_carved = 0, n_removed = 0;
+      for (size_t k = tile.begin; k < tile.end; ++k) {
+        const Ray& ray = rays[order[k]];
+        uint64_t last = ~0ull;
+        // The carve band only matters where it crosses mapped leaves: look at leaf
+        // resolution first and march voxels only if there are some.
+        bool mapped = false;
+        if (ray.s_surface > ray.s_carve) {
+          Traverse(
+              ray.o, ray.u, ray.s_carve, ray.s_surface, vs * Leaf::DIM,
+              [&](const openvdb::Coord& leaf) {
+                mapped = sdf_acc.probeConstLeaf(LeafCoordToOrigin(leaf)) != nullptr;
+                return !mapped;
+              },
+              0.5 / Leaf::DIM);
+        }
+        Traverse(ray.o, ray.u, mapped ? ray.s_carve : ray.s_surface, ray.s_end, vs,
+                 [&](const openvdb::Coord& ijk) {
+                   const double sdf = ray.range - (CenterOf(ijk) - ray.o).dot(ray.u);  // + in front
+                   if (sdf < -trunc) return false;
+                   Leaf* leaf = sdf_acc.probeLeaf(ijk);
+                   if (!leaf) return true;  // carve band over unmapped space
+                   Leaf* wleaf = w_acc.probeLeaf(ijk);
+                   const openvdb::Index off = Leaf::coordToOffset(ijk);
+                   const bool on = leaf->isValueOn(off);
+                   const float D = leaf->getValue(off), W = on ? wleaf->getValue(off) : 0.0f;
+                   if (sdf <= trunc) {
+                     // Weighted running average, weight capped (Curless & Levoy 1996).
+                     const float d = static_cast<float>(sdf), w_new = W + ray.w;
+                     leaf->setValueOn(off, W > 0 ? (W * D + ray.w * d) / w_new : d);
+                     wleaf->setValueOn(off, std::min(w_new, w_max));
+                     ++n_surface;
+                   } else if (on && W > 0 && D <= 0) {
+                     // Free space through a voxel held solid: erode it.
+                     const float w_left = W - erosion * ray.w;
+                     ++n_carved;
+                     if (w_left <= 0) {
+                       leaf->setValueOff(off, ftrunc);
+                       wleaf->setValueOff(off, 0.0f);
+                       ++n_removed;
+                     } else {
+                       wleaf->setValueOn(off, w_left);
+                     }
+                   } else {
+                     return true;
+                   }
+                   const uint64_t key = LeafKey(ijk);
+                   if (key != last) leaves.push_back(last = key);
+                   bbox.expand(ijk);
+                   return true;
+                 });
+      }
+      surface_updates += n_surface;
+      carved += n_carved;
+      removed += n_removed;
+    });
+  }
   stats.surface_updates = surface_updates;
   stats.carved = carved;
   stats.removed = removed;
 
-  // 5. Change tracking: the leaves touched and the voxels' bounding box.
+  // 3. Change tracking: the leaves written and the voxels' bounding box.
+  std::vector<uint64_t> keys;
+  for (auto& v : touched) keys.insert(keys.end(), v.begin(), v.end());
+  tbb::parallel_sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
   ChangeSet cs;
-  for (size_t gi = 0; gi < groups.size(); ++gi) {
-    if (!changed[gi]) continue;
-    cs.leaves.push_back(LeafOrigin(samples[groups[gi].begin].ijk));
-    for (size_t k = groups[gi].begin; k < groups[gi].end; ++k) cs.bbox.expand(samples[k].ijk);
-  }
+  cs.leaves.reserve(keys.size());
+  for (uint64_t key : keys) cs.leaves.push_back(LeafOriginOfKey(key));
+  for (const auto& b : touched_bbox) cs.bbox.expand(b);
   pending_.Merge(cs);
   return stats;
 }

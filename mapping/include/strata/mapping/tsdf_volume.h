@@ -11,14 +11,16 @@
 /// them: their weight is eroded by carve_erosion * w per ray, and they drop out when it
 /// reaches zero. The band is carve_band_m (a few truncation widths), not the whole water
 /// column, so that the cost stays bounded and distant surfaces are not eroded by grazing
-/// rays. Free space is tested against the map as it was before the batch. Voxels of low
-/// weight are filtered by the products.
+/// rays. Voxels of low weight are filtered by the products.
 ///
-/// Integration strategy: a batch of scans is turned into voxel samples in parallel (one
-/// task per block of rays, DDA through the band), the samples are sorted by leaf node
-/// and then by (ray, step), new leaves are created serially, and the leaves are updated
-/// in parallel, one task per leaf, so no two threads write one leaf and the result is
-/// the same for any thread count.
+/// Integration strategy: the leaves the truncation bands of a batch need are found in
+/// parallel and created serially (the only topology change); the rays are bucketed by
+/// the tile (a column of leaves wider than a band reaches) of their hit point, and tiles
+/// of one of 9 colours (tile x mod 3, tile y mod 3) are integrated in parallel, each by
+/// one task marching its rays voxel by voxel (Amanatides & Woo DDA) straight into the
+/// leaves. Tiles of a colour are 3 apart, so no two tasks write one leaf, no locks or
+/// sample buffers are needed, and the order of updates, hence the result, is the same
+/// for any number of threads.
 #pragma once
 
 #include <openvdb/openvdb.h>
