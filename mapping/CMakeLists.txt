@@ -5,12 +5,17 @@ add_library(strata_mapping STATIC
   src/frames.cpp
   src/site_frame.cpp
   src/tsdf_volume.cpp
-  src/heightmap.cpp)
+  src/heightmap.cpp
+  src/leaf_codec.cpp
+  src/signing.cpp
+  src/version.cpp
+  src/sqlite_store.cpp
+  src/verify.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping
   PUBLIC strata::base Eigen3::Eigen OpenVDB::openvdb TBB::tbb
   PRIVATE strata_warnings ${GeographicLib_LIBRARIES}
           draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
-          SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB)
+          SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_include_directories(strata_mapping PRIVATE ${GeographicLib_INCLUDE_DIRS})

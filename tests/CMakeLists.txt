@@ -10,7 +10,8 @@ endfunction()
 
 strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)
 strata_test(ingest_sim_test SOURCES ingest/scan_prep_test.cpp LIBS strata::ingest strata::sim)
-strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp LIBS strata::mapping)
+strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp mapping/store_test.cpp
+  LIBS strata::mapping SQLite::SQLite3)
 strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
   LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer
        GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB Boost::headers Threads::Threads

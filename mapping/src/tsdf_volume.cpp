@@ -136,6 +136,39 @@ Eigen::Vector3d TsdfVolume::CenterOf(const openvdb::Coord& c) const {
 uint64_t TsdfVolume::ActiveVoxels() const { return sdf_->activeVoxelCount(); }
 uint64_t TsdfVolume::MemoryBytes() const { return sdf_->memUsage() + weight_->memUsage(); }
 
+void TsdfVolume::SetLeaf(const openvdb::Coord& origin, const uint64_t active[8], const float* sdf,
+                         const float* weight) {
+  Leaf* ls = sdf_->tree().touchLeaf(origin);
+  Leaf* lw = weight_->tree().touchLeaf(origin);
+  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) {
+    const bool on = (active[i >> 6] >> (i & 63)) & 1u;
+    ls->setValueOnly(i, sdf[i]);
+    lw->setValueOnly(i, weight[i]);
+    ls->setActiveState(i, on);
+    lw->setActiveState(i, on);
+  }
+}
+
+bool TsdfVolume::GetLeaf(const openvdb::Coord& origin, uint64_t active[8], float* sdf,
+                         float* weight) const {
+  const Leaf* ls = sdf_->tree().probeConstLeaf(origin);
+  const Leaf* lw = weight_->tree().probeConstLeaf(origin);
+  for (int k = 0; k < 8; ++k) active[k] = 0;
+  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) {
+    sdf[i] = ls ? ls->getValue(i) : sdf_->background();
+    weight[i] = lw ? lw->getValue(i) : 0.0f;
+    if (ls && ls->isValueOn(i)) active[i >> 6] |= uint64_t{1} << (i & 63);
+  }
+  return ls != nullptr;
+}
+
+std::vector<openvdb::Coord> TsdfVolume::AllLeaves() const {
+  std::vector<openvdb::Coord> out;
+  for (auto it = sdf_->tree().cbeginLeaf(); it; ++it) out.push_back(it->origin());
+  std::sort(out.begin(), out.end(), LeafLess);
+  return out;
+}
+
 ChangeSet TsdfVolume::TakeChanges() {
   ChangeSet out = std::move(pending_);
   pending_ = ChangeSet{};

@@ -85,6 +85,15 @@ class TsdfVolume {
   openvdb::Coord VoxelOf(const Eigen::Vector3d& p_map) const;
   /// Centre of a voxel in the map frame.
   Eigen::Vector3d CenterOf(const openvdb::Coord& ijk) const;
+  /// Replaces the leaf at `origin` (a multiple of 8 per axis): `active` holds one bit
+  /// per voxel offset (512), `sdf` and `weight` 512 values each. Store reconstruction.
+  void SetLeaf(const openvdb::Coord& origin, const uint64_t active[8], const float* sdf,
+               const float* weight);
+  /// Reads the leaf at `origin`; false (and all inactive background values) if absent.
+  bool GetLeaf(const openvdb::Coord& origin, uint64_t active[8], float* sdf, float* weight) const;
+  /// Origins of all leaves, sorted (x, then y, then z).
+  std::vector<openvdb::Coord> AllLeaves() const;
+
   /// Active voxels, and their memory (both grids), bytes.
   uint64_t ActiveVoxels() const;
   uint64_t MemoryBytes() const;

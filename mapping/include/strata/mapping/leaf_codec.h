@@ -1,0 +1,36 @@
+/// @file leaf_codec.h
+/// @brief TSDF leaf nodes as bytes: the deltas and checkpoints of the store.
+///
+/// One leaf record (4,172 bytes, little-endian): origin x, y, z (3 x int32), the active
+/// mask (512 bits, 64 bytes, bit i = voxel offset i), 512 float32 distances, 512 float32
+/// weights (inactive voxels hold the background values). A delta is the records of the
+/// changed leaves after the version, sorted by origin (x, then y, then z); its hash is
+/// SHA-256 over their concatenation.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "strata/mapping/tsdf_volume.h"
+#include "strata/mapping/version.h"
+#include "strata/result.h"
+
+namespace strata::mapping {
+
+inline constexpr size_t kLeafRecordBytes = 12 + 64 + 512 * 4 * 2;
+
+/// The records of `leaves` (sorted origins) of `volume`; a leaf missing from the volume
+/// is encoded as all inactive.
+std::vector<std::string> EncodeLeaves(const TsdfVolume& volume,
+                                      const std::vector<openvdb::Coord>& leaves);
+
+/// SHA-256 over the records in order.
+Digest DeltaHash(const std::vector<std::string>& records);
+
+/// Writes one record into `volume` (replacing the leaf). Errors: kCorrupt (size).
+Result<void> ApplyLeafRecord(const std::string& record, TsdfVolume& volume);
+
+/// Origin of a record (no checks beyond the size).
+openvdb::Coord RecordOrigin(const std::string& record);
+
+}  // namespace strata::mapping

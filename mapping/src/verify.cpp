@@ -1,0 +1,43 @@
+#include "strata/mapping/verify.h"
+
+#include "strata/mapping/leaf_codec.h"
+
+namespace strata::mapping {
+
+VerifyReport VerifyStore(const Store& store, const SiteKey& key) {
+  VerifyReport r;
+  auto fail = [&](int64_t id, const std::string& why) {
+    r.ok = false;
+    r.first_bad = id;
+    r.problem = why;
+    return r;
+  };
+  auto versions = store.Versions();
+  if (!versions) return fail(0, versions.error().message);
+  Digest parent_hash{};
+  int64_t parent = 0;
+  for (const auto& v : *versions) {
+    if (v.parent != parent)
+      return fail(v.id,
+                  "parent is " + std::to_string(v.parent) + ", expected " + std::to_string(parent));
+    auto records = store.DeltaRecords(v.id);
+    if (!records) return fail(v.id, records.error().message);
+    if (records->size() != v.leaves) {
+      return fail(v.id, "delta has " + std::to_string(records->size()) + " leaves, metadata says " +
+                            std::to_string(v.leaves));
+    }
+    if (DeltaHash(*records) != v.delta_hash)
+      return fail(v.id, "delta hash does not match the stored leaves");
+    if (ComputeVersionHash(parent_hash, v) != v.hash)
+      return fail(v.id, "version hash does not match its content");
+    if (!key.Verify(std::string(v.hash.begin(), v.hash.end()), v.signature)) {
+      return fail(v.id, "signature does not verify with the site's public key");
+    }
+    parent_hash = v.hash;
+    parent = v.id;
+    ++r.versions;
+  }
+  return r;
+}
+
+}  // namespace strata::mapping
