@@ -3,6 +3,7 @@ add_executable(strata
   main.cpp
   progress.cpp
   cmd_log.cpp
-  cmd_simulate.cpp)
+  cmd_simulate.cpp
+  cmd_store.cpp)
 target_link_libraries(strata PRIVATE strata::ingest strata::log strata::mapping strata::sim
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)

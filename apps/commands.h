@@ -33,5 +33,7 @@ inline void Unwrap(Result<void> r) {
 void RegisterLogCommands(CLI::App& app);
 /// `strata simulate`.
 void RegisterSimulateCommand(CLI::App& app);
+/// `strata ingest`, `strata versions`, `strata verify`.
+void RegisterStoreCommands(CLI::App& app);
 
 }  // namespace strata::apps

@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "strata 0.1.0");
   strata::apps::RegisterLogCommands(app);
   strata::apps::RegisterSimulateCommand(app);
+  strata::apps::RegisterStoreCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

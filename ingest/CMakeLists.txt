@@ -3,10 +3,11 @@
 # ingest .cpp files.
 add_subdirectory(log)
 add_library(strata_ingest STATIC
+  src/ingest_log.cpp
   src/pose_trajectory.cpp
   src/scan_prep.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)
 target_link_libraries(strata_ingest PUBLIC strata::log strata::mapping Eigen3::Eigen
-  PRIVATE strata_warnings)
+  PRIVATE strata_warnings nlohmann_json::nlohmann_json)

@@ -19,7 +19,8 @@ strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
        spdlog::spdlog)
 target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib_INCLUDE_DIRS})
 
-strata_test(apps_test SOURCES apps/cli_test.cpp LIBS strata::log nlohmann_json::nlohmann_json)
+strata_test(apps_test SOURCES apps/cli_test.cpp apps/ingest_cli_test.cpp
+  LIBS strata::log strata::mapping nlohmann_json::nlohmann_json)
 target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")
 add_dependencies(apps_test strata)
 

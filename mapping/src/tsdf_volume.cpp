@@ -164,7 +164,9 @@ bool TsdfVolume::GetLeaf(const openvdb::Coord& origin, uint64_t active[8], float
 
 std::vector<openvdb::Coord> TsdfVolume::AllLeaves() const {
   std::vector<openvdb::Coord> out;
-  for (auto it = sdf_->tree().cbeginLeaf(); it; ++it) out.push_back(it->origin());
+  for (auto it = sdf_->tree().cbeginLeaf(); it; ++it) {
+    if (!it->isEmpty()) out.push_back(it->origin());
+  }
   std::sort(out.begin(), out.end(), LeafLess);
   return out;
 }

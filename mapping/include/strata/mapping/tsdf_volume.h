@@ -91,7 +91,8 @@ class TsdfVolume {
                const float* weight);
   /// Reads the leaf at `origin`; false (and all inactive background values) if absent.
   bool GetLeaf(const openvdb::Coord& origin, uint64_t active[8], float* sdf, float* weight) const;
-  /// Origins of all leaves, sorted (x, then y, then z).
+  /// Origins of the leaves with at least one active voxel, sorted (x, then y, then z). A
+  /// leaf without active voxels holds only background values and equals no leaf.
   std::vector<openvdb::Coord> AllLeaves() const;
 
   /// Active voxels, and their memory (both grids), bytes.

@@ -1,0 +1,150 @@
+// strata ingest | versions | verify
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "commands.h"
+#include "progress.h"
+#include "strata/ingest/ingest_log.h"
+#include "strata/mapping/signing.h"
+#include "strata/mapping/store.h"
+#include "strata/mapping/verify.h"
+
+namespace strata::apps {
+namespace {
+
+using nlohmann::json;
+
+void RunIngest(const ingest::IngestOptions& o) {
+  ingest::IngestSummary s;
+  {
+    Progress progress("ingesting " + o.log_path, 100, "%");
+    s = Unwrap(
+        ingest::IngestLog(o, [&](double f) { progress.Update(static_cast<uint64_t>(100 * f)); }));
+  }
+  if (s.already_ingested) {
+    std::printf("%s (sha256 %s) is already in the store as version(s)", o.log_path.c_str(),
+                s.log_sha256.c_str());
+    for (auto v : s.versions) std::printf(" %lld", static_cast<long long>(v));
+    std::printf("; nothing to do\n");
+    return;
+  }
+  std::printf("committed %zu version(s):", s.versions.size());
+  for (auto v : s.versions) std::printf(" %lld", static_cast<long long>(v));
+  const auto& p = s.prep;
+  std::printf(
+      "\n%llu scans, %llu beams: %llu kept; dropped %llu no detection, %llu bad values, %llu range "
+      "gate, "
+      "%llu angle gate, %llu quality gate, %llu without a pose\n",
+      (unsigned long long)s.scans, (unsigned long long)p.beams, (unsigned long long)p.kept,
+      (unsigned long long)p.no_detection, (unsigned long long)p.bad_value,
+      (unsigned long long)p.range_gate, (unsigned long long)p.angle_gate,
+      (unsigned long long)p.quality_gate, (unsigned long long)p.no_pose);
+  std::printf("TSDF: %llu voxel updates, %llu solid voxels eroded by free space (%llu removed)\n",
+              (unsigned long long)s.tsdf.surface_updates, (unsigned long long)s.tsdf.carved,
+              (unsigned long long)s.tsdf.removed);
+  if (s.truncated_bytes)
+    std::printf("warning: truncated tail of %llu bytes dropped\n",
+                (unsigned long long)s.truncated_bytes);
+}
+
+json VersionJson(const mapping::VersionRecord& v) {
+  return {
+      {"id", v.id},
+      {"parent", v.parent},
+      {"commit_time_s", v.commit_time_s},
+      {"data_time_s", {v.data_t0_s, v.data_t1_s}},
+      {"source", {{"vehicle", v.vehicle}, {"log", v.log_name}, {"log_sha256", v.log_sha256}}},
+      {"software", v.software},
+      {"parameters", json::parse(v.parameters, nullptr, false)},
+      {"calibration", json::parse(v.calibration, nullptr, false)},
+      {"counts",
+       {{"pings", v.pings}, {"points", v.points}, {"rejected", v.rejected}, {"leaves", v.leaves}}},
+      {"bbox_voxels", v.bbox},
+      {"delta_hash", mapping::ToHex(v.delta_hash)},
+      {"hash", mapping::ToHex(v.hash)}};
+}
+
+void RunVersions(const std::string& dir, bool as_json) {
+  auto store = Unwrap(mapping::OpenSqliteStore(dir, mapping::OpenMode::kRead));
+  const auto versions = Unwrap(store->Versions());
+  if (as_json) {
+    json j = json::array();
+    for (const auto& v : versions) j.push_back(VersionJson(v));
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("%5s %6s %-24s %-14s %8s %10s %8s  %s\n", "id", "parent", "log", "vehicle", "pings",
+              "points", "leaves", "hash");
+  for (const auto& v : versions) {
+    std::printf("%5lld %6lld %-24s %-14s %8llu %10llu %8llu  %.16s\n", (long long)v.id,
+                (long long)v.parent, v.log_name.c_str(), v.vehicle.c_str(),
+                (unsigned long long)v.pings, (unsigned long long)v.points,
+                (unsigned long long)v.leaves, mapping::ToHex(v.hash).c_str());
+  }
+  if (versions.empty()) std::printf("(no versions)\n");
+}
+
+void RunVerify(const std::string& dir, const std::string& pubkey_path) {
+  auto store = Unwrap(mapping::OpenSqliteStore(dir, mapping::OpenMode::kRead));
+  std::string pem = store->public_key_pem();
+  if (!pubkey_path.empty()) {
+    std::ifstream in(pubkey_path);
+    if (!in) throw DataError("cannot read " + pubkey_path);
+    pem.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto key = Unwrap(mapping::SiteKey::FromPem(pem));
+  const auto r = mapping::VerifyStore(*store, key);
+  if (!r.ok)
+    throw DataError("version " + std::to_string(r.first_bad) + " fails verification: " + r.problem);
+  std::printf(
+      "ok: %lld versions, hash chain, delta hashes and signatures verified%s\n",
+      (long long)r.versions,
+      pubkey_path.empty()
+          ? " (with the store's own public key; pass --pubkey to check against a published one)"
+          : "");
+}
+
+}  // namespace
+
+void RegisterStoreCommands(CLI::App& app) {
+  auto o = std::make_shared<ingest::IngestOptions>();
+  auto* ingest =
+      app.add_subcommand("ingest", "Integrate a vehicle log into a store as new version(s)");
+  ingest->add_option("LOG", o->log_path, "vehicle log (.slog)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  ingest
+      ->add_option("--store", o->store_dir,
+                   "store directory (created from the log's site if missing)")
+      ->required();
+  ingest
+      ->add_option("--poses", o->poses_path,
+                   "trajectory T_map_body (TUM); default: the log's pose records")
+      ->check(CLI::ExistingFile);
+  ingest
+      ->add_option("--version-every", o->version_every_s,
+                   "commit a version every S seconds of data (0: one per log)")
+      ->check(CLI::NonNegativeNumber);
+  ingest->add_option("--weight", o->weight, "weight factor of this log's sonar")
+      ->check(CLI::PositiveNumber);
+  ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
+  ingest->callback([o] { RunIngest(*o); });
+
+  auto vo = std::make_shared<std::pair<std::string, bool>>();
+  auto* versions = app.add_subcommand("versions", "List the versions of a store");
+  versions->add_option("--store", vo->first, "store directory")->required();
+  versions->add_flag("--json", vo->second, "as JSON");
+  versions->callback([vo] { RunVersions(vo->first, vo->second); });
+
+  auto so = std::make_shared<std::pair<std::string, std::string>>();
+  auto* verify =
+      app.add_subcommand("verify", "Check a store's hash chain, delta hashes and signatures");
+  verify->add_option("--store", so->first, "store directory")->required();
+  verify->add_option("--pubkey", so->second, "the site's published public key (PEM)")
+      ->check(CLI::ExistingFile);
+  verify->callback([so] { RunVerify(so->first, so->second); });
+}
+
+}  // namespace strata::apps

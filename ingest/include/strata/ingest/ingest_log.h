@@ -1,0 +1,49 @@
+/// @file ingest_log.h
+/// @brief `strata ingest`: a vehicle log into a store, as one or more versions.
+///
+/// Pipeline: hash the log (SHA-256; a log already in the store is not ingested twice, and
+/// an interrupted one resumes after its last committed version),
+/// rebuild the latest version's TSDF, then per record: sound speed profiles into use,
+/// scans prepared at their poses (scan_prep.h) and integrated in batches (TSDF ray
+/// model), a version committed every `version_every_s` of data time and at the end.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "strata/ingest/scan_prep.h"
+#include "strata/mapping/tsdf_volume.h"
+#include "strata/result.h"
+
+namespace strata::ingest {
+
+struct IngestOptions {
+  std::string log_path;
+  std::string store_dir;       ///< created from the log header's site if missing
+  std::string poses_path;      ///< TUM T_map_body; empty = the log's own pose records
+  double version_every_s = 0;  ///< 0 = one version per log
+  size_t batch_pings = 600;    ///< scans per TSDF integration call
+  float weight = 1.0f;         ///< per-sensor weight factor of this log's sonar
+  bool skip_corrupt = false;
+  ScanPrepConfig prep;
+};
+
+struct IngestSummary {
+  bool already_ingested = false;
+  bool resumed = false;           ///< an interrupted ingest of this log was completed
+  std::vector<int64_t> versions;  ///< committed now (or found, if already ingested)
+  std::string log_sha256;
+  uint64_t scans = 0;
+  ScanPrepStats prep;
+  mapping::IntegrationStats tsdf;
+  uint64_t truncated_bytes = 0;
+};
+
+/// Runs the pipeline. `progress` gets the fraction of the log read. Errors: the log's
+/// (kIo, kCorrupt, ...), the store's (kConflict for a second writer), kInvalidArgument
+/// (no poses, bad trajectory).
+Result<IngestSummary> IngestLog(const IngestOptions& options,
+                                const std::function<void(double)>& progress = nullptr);
+
+}  // namespace strata::ingest

@@ -1,0 +1,214 @@
+#include "strata/ingest/ingest_log.h"
+
+#include <chrono>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "strata/ingest/log_reader.h"
+#include "strata/mapping/store.h"
+
+namespace strata::ingest {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+mapping::SiteSettings SiteFromHeader(const proto::LogHeader& h) {
+  mapping::SiteSettings s;
+  s.name = h.site().name();
+  s.origin_lat_deg = h.site().origin().lat_deg();
+  s.origin_lon_deg = h.site().origin().lon_deg();
+  s.origin_h_m = h.site().origin().height_m();
+  s.vertical_datum = h.site().vertical_datum();
+  s.water_level_m = h.site().water_level_m();
+  s.projected_crs = h.site().projected_crs();
+  return s;
+}
+
+std::string CalibrationJson(const proto::LogHeader& h) {
+  json j = json::object();
+  for (const auto& e : h.extrinsics()) {
+    const auto& t = e.t_body_sensor_m();
+    const auto& q = e.q_body_sensor();
+    j[e.sensor()] = {{"t_body_sensor_m", {t.x(), t.y(), t.z()}},
+                     {"q_body_sensor_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
+  }
+  return j.dump();
+}
+
+std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
+                           bool log_complete) {
+  return json{{"log_complete", log_complete},
+              {"tsdf",
+               {{"voxel_m", t.voxel_m},
+                {"truncation_m", t.truncation_m},
+                {"w_max", t.w_max},
+                {"carve_band_m", t.carve_band_m},
+                {"carve_erosion", t.carve_erosion}}},
+              {"sensor_model", "ray"},
+              {"weight", o.weight},
+              {"batch_pings", o.batch_pings},
+              {"version_every_s", o.version_every_s},
+              {"poses", o.poses_path.empty() ? "log pose records"
+                                             : fs::path(o.poses_path).filename().string()},
+              {"scan_prep",
+               {{"min_range_m", o.prep.min_range_m},
+                {"max_range_m", o.prep.max_range_m},
+                {"max_abs_across_deg", o.prep.max_abs_across_deg},
+                {"min_quality", o.prep.min_quality}}}}
+      .dump();
+}
+
+double Now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+Result<IngestSummary> IngestLog(const IngestOptions& o,
+                                const std::function<void(double)>& progress) {
+  IngestSummary out;
+  const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
+  // Pass 1: the log's SHA-256 (identity of the source) and its own pose records.
+  std::vector<double> pose_t;
+  std::vector<Pose> poses;
+  proto::LogHeader header;
+  {
+    auto reader =
+        LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt, .compute_sha256 = true});
+    if (!reader) return reader.error();
+    header = (*reader)->header();
+    proto::LogRecord r;
+    while (true) {
+      auto next = (*reader)->Next(r);
+      if (!next) return next.error();
+      if (!*next) break;
+      if (r.has_pose() && (pose_t.empty() || r.t() > pose_t.back())) {
+        const auto& p = r.pose();
+        pose_t.push_back(r.t());
+        poses.push_back({{p.p_map_m().x(), p.p_map_m().y(), p.p_map_m().z()},
+                         Eigen::Quaterniond(p.q_map_body().w(), p.q_map_body().x(),
+                                            p.q_map_body().y(), p.q_map_body().z())
+                             .normalized()});
+      }
+    }
+    out.log_sha256 = (*reader)->sha256_hex();
+    out.truncated_bytes = (*reader)->truncated_bytes();
+  }
+  PoseTrajectory trajectory;
+  if (!o.poses_path.empty()) {
+    auto t = PoseTrajectory::ReadTum(o.poses_path);
+    if (!t) return t.error();
+    trajectory = std::move(*t);
+  } else if (!pose_t.empty()) {
+    trajectory = PoseTrajectory(std::move(pose_t), std::move(poses));
+  } else {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     o.log_path + " has no pose records: give --poses TRAJ.tum");
+  }
+
+  // The store, and the map as of its latest version.
+  auto store = fs::exists(fs::path(o.store_dir) / "store.sqlite")
+                   ? mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kWrite)
+                   : mapping::CreateSqliteStore(o.store_dir, SiteFromHeader(header));
+  if (!store) return store.error();
+  auto existing = (*store)->VersionsOfLog(out.log_sha256);
+  if (!existing) return existing.error();
+  // A log whose last version is marked complete is done; one that was interrupted
+  // (killed, disk full) resumes after the data time of its last committed version, which
+  // gives the same versions an uninterrupted run would have (batches restart at every
+  // version boundary).
+  double resume_after = -INFINITY;
+  for (const auto& v : *existing) {
+    if (v.parameters.find("\"log_complete\":true") != std::string::npos) {
+      out.already_ingested = true;
+      for (const auto& w : *existing) out.versions.push_back(w.id);
+      return out;
+    }
+    resume_after = std::max(resume_after, v.data_t1_s);
+  }
+  auto all = (*store)->Versions();
+  if (!all) return all.error();
+  mapping::TsdfVolume volume((*store)->site().tsdf);
+  if (!all->empty()) {
+    if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
+  }
+
+  // Pass 2: prepare, integrate, commit.
+  ScanPreparer prep(header, o.prep);
+  std::vector<PreparedScan> batch;
+  double v_t0 = NAN, v_t1 = NAN;
+  uint64_t v_scans = 0;
+  ScanPrepStats v_prep_start;
+  auto integrate = [&] {
+    std::vector<mapping::ScanView> views;
+    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, o.weight});
+    const auto st = volume.IntegrateRays(views);
+    out.tsdf.rays += st.rays;
+    out.tsdf.surface_updates += st.surface_updates;
+    out.tsdf.carved += st.carved;
+    out.tsdf.removed += st.removed;
+    batch.clear();
+  };
+  auto commit = [&](bool last) -> Result<void> {
+    integrate();
+    if (v_scans == 0) return {};
+    mapping::VersionRecord v;
+    v.commit_time_s = Now();
+    v.data_t0_s = v_t0;
+    v.data_t1_s = v_t1;
+    v.vehicle = header.vehicle_id();
+    v.log_name = fs::path(o.log_path).filename().string();
+    v.log_sha256 = out.log_sha256;
+    v.software = "strata 0.1.0";
+    v.parameters = ParametersJson(o, volume.config(), last);
+    v.calibration = CalibrationJson(header);
+    v.pings = v_scans;
+    v.points = prep.stats().kept - v_prep_start.kept;
+    v.rejected = (prep.stats().beams - v_prep_start.beams) - v.points;
+    auto c = (*store)->Commit(v, volume, volume.TakeChanges());
+    if (!c) return c.error();
+    out.versions.push_back(c->id);
+    v_scans = 0;
+    v_t0 = v_t1 = NAN;
+    v_prep_start = prep.stats();
+    return {};
+  };
+  auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!reader) return reader.error();
+  proto::LogRecord r;
+  uint64_t n = 0;
+  while (true) {
+    auto next = (*reader)->Next(r);
+    if (!next) return next.error();
+    if (!*next) break;
+    if (progress && (++n & 4095) == 0 && file_bytes)
+      progress(double((*reader)->offset()) / file_bytes);
+    if (r.has_sound_speed_profile()) {
+      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
+      continue;
+    }
+    if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
+      if (auto c = commit(false); !c) return c.error();
+    }
+    if (r.t() <= resume_after) continue;  // already in a committed version of this log
+    const auto pose = trajectory.At(r.t());
+    if (!pose) {
+      prep.CountNoPose(r);
+      continue;
+    }
+    batch.push_back(prep.Prepare(r, *pose));
+    ++out.scans;
+    ++v_scans;
+    if (std::isnan(v_t0)) v_t0 = r.t();
+    v_t1 = r.t();
+    if (batch.size() >= o.batch_pings) integrate();
+  }
+  if (auto c = commit(true); !c) return c.error();
+  out.resumed = std::isfinite(resume_after);
+  out.prep = prep.stats();
+  return out;
+}
+
+}  // namespace strata::ingest

@@ -1,0 +1,169 @@
+// strata ingest / versions / verify as a user runs them, and a kill -9 during ingest.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <thread>
+
+#include "strata/mapping/leaf_codec.h"
+#include "strata/mapping/store.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Run {
+  int exit_code;
+  std::string out;
+};
+
+Run Strata(const std::string& args) {
+  const std::string cmd = std::string(STRATA_BIN) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+/// Kill harness: runs `strata ARGS` as a child, SIGKILLs it after `after`, reaps it.
+/// @return true if it was still running when killed.
+bool KillDuring(const std::vector<std::string>& args, std::chrono::milliseconds after) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    std::vector<char*> argv{const_cast<char*>(STRATA_BIN)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    freopen("/dev/null", "w", stdout);
+    execv(STRATA_BIN, argv.data());
+    _exit(127);
+  }
+  std::this_thread::sleep_for(after);
+  const bool alive = kill(pid, SIGKILL) == 0;
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return alive && WIFSIGNALED(status);
+}
+
+class IngestCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::temp_directory_path() / ("strata-ingest-cli-" + std::to_string(getpid()));
+    ASSERT_EQ(Strata("simulate --scenario small --duration 40 --out " + (dir_ / "sim").string())
+                  .exit_code,
+              0);
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+  static std::string Log() { return (dir_ / "sim/survey.slog").string(); }
+  static std::string Poses() { return (dir_ / "sim/truth/trajectory.tum").string(); }
+  /// A store from an uninterrupted ingest with versions every 2 s.
+  static std::string Reference() {
+    const std::string store = (dir_ / "store-reference").string();
+    if (!fs::exists(fs::path(store) / "store.sqlite")) {
+      EXPECT_EQ(Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
+                       " --version-every 2")
+                    .exit_code,
+                0);
+    }
+    return store;
+  }
+  static fs::path dir_;
+};
+fs::path IngestCli::dir_;
+
+TEST_F(IngestCli, IngestListVerifyAndIngestAgainIsANoOp) {
+  const std::string store = (dir_ / "store-a").string();
+  const auto r = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
+                        " --version-every 10");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("committed 4 version(s)"), std::string::npos) << r.out;
+  const auto list = Strata("versions --json --store " + store);
+  ASSERT_EQ(list.exit_code, 0);
+  const auto j = nlohmann::json::parse(list.out);
+  ASSERT_EQ(j.size(), 4u);
+  EXPECT_EQ(j[3]["parent"], 3);
+  EXPECT_EQ(j[0]["source"]["log"], "survey.slog");
+  EXPECT_GT(j[0]["counts"]["points"].get<int>(), 10000);
+  EXPECT_EQ(Strata("verify --store " + store).exit_code, 0);
+  const auto again = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses());
+  EXPECT_EQ(again.exit_code, 0);
+  EXPECT_NE(again.out.find("already in the store"), std::string::npos) << again.out;
+  EXPECT_EQ(nlohmann::json::parse(Strata("versions --json --store " + store).out).size(), 4u);
+}
+
+TEST_F(IngestCli, ASecondWriterGetsAClearError) {
+  const std::string store = (dir_ / "store-b").string();
+  ASSERT_EQ(Strata("ingest " + Log() + " --store " + store + " --poses " + Poses()).exit_code, 0);
+  auto holder = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kWrite);
+  ASSERT_TRUE(holder.ok());
+  const auto r = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("another process"), std::string::npos) << r.out;
+}
+
+TEST_F(IngestCli, MissingPosesIsADataError) {
+  const auto r = Strata("ingest " + Log() + " --store " + (dir_ / "store-c").string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("--poses"), std::string::npos) << r.out;
+}
+
+/// The leaves of a store's latest version, as records.
+std::vector<std::string> FinalLeaves(const std::string& store_dir, size_t* versions) {
+  auto s = strata::mapping::OpenSqliteStore(store_dir, strata::mapping::OpenMode::kRead);
+  EXPECT_TRUE(s.ok());
+  auto v = (*s)->Versions();
+  *versions = v->size();
+  strata::mapping::TsdfVolume volume((*s)->site().tsdf);
+  EXPECT_TRUE((*s)->Reconstruct(v->back().id, volume).ok());
+  return strata::mapping::EncodeLeaves(volume, volume.AllLeaves());
+}
+
+bool SameFinalGrid(const std::string& a, const std::string& b) {
+  size_t na = 0, nb = 0;
+  const bool same = FinalLeaves(a, &na) == FinalLeaves(b, &nb);
+  EXPECT_EQ(na, nb);
+  return same && na == nb;
+}
+
+TEST_F(IngestCli, KillDuringIngestLeavesAConsistentStore) {
+  std::mt19937 rng(11);
+  int interrupted_with_versions = 0;
+  for (int trial = 0; trial < 4; ++trial) {
+    const std::string store = (dir_ / ("store-kill-" + std::to_string(trial))).string();
+    const auto delay = std::chrono::milliseconds(150 + rng() % 900);
+    const bool killed = KillDuring(
+        {"ingest", Log(), "--store", store, "--poses", Poses(), "--version-every", "2"}, delay);
+    if (!fs::exists(fs::path(store) / "store.sqlite")) continue;  // killed before creating it
+    // The store opens, every committed version verifies, and no partial version shows.
+    const auto v = Strata("verify --store " + store);
+    EXPECT_EQ(v.exit_code, 0) << "trial " << trial << " after " << delay.count()
+                              << " ms: " << v.out;
+    auto s = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kWrite);
+    ASSERT_TRUE(s.ok()) << s.error().message;  // the dead writer's lock is gone
+    auto versions = (*s)->Versions();
+    ASSERT_TRUE(versions.ok());
+    if (killed && !versions->empty()) ++interrupted_with_versions;
+    for (const auto& ver : *versions) {
+      strata::mapping::TsdfVolume rebuilt((*s)->site().tsdf);
+      EXPECT_TRUE((*s)->Reconstruct(ver.id, rebuilt).ok());
+    }
+    s->reset();
+    // Ingesting the log again completes the job: the same versions as an uninterrupted
+    // run, and the same final grid, bit for bit.
+    const auto again = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
+                              " --version-every 2");
+    ASSERT_EQ(again.exit_code, 0) << again.out;
+    EXPECT_TRUE(SameFinalGrid(store, Reference()));
+  }
+  EXPECT_GT(interrupted_with_versions, 0) << "no kill landed mid-ingest; adjust the delays";
+}
+
+}  // namespace
