@@ -1,5 +1,8 @@
 #include "strata/mapping/leaf_codec.h"
 
+#include <openssl/evp.h>
+#include <zlib.h>
+
 #include <cstring>
 
 namespace strata::mapping {
@@ -42,9 +45,15 @@ std::vector<std::string> EncodeLeaves(const TsdfVolume& volume,
 }
 
 Digest DeltaHash(const std::vector<std::string>& records) {
-  std::string all;
-  for (const auto& r : records) all += r;
-  return Sha256(all.data(), all.size());
+  // SHA-256 of the concatenation, fed record by record.
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  for (const auto& r : records) EVP_DigestUpdate(ctx, r.data(), r.size());
+  Digest d{};
+  unsigned int len = 0;
+  EVP_DigestFinal_ex(ctx, d.data(), &len);
+  EVP_MD_CTX_free(ctx);
+  return d;
 }
 
 openvdb::Coord RecordOrigin(const std::string& r) {
@@ -72,6 +81,82 @@ Result<void> ApplyLeafRecord(const std::string& r, TsdfVolume& volume) {
   std::memcpy(weight, r.data() + 76 + sizeof sdf, sizeof weight);
   volume.SetLeaf(origin, active, sdf, weight);
   return {};
+}
+
+namespace {
+
+/// Byte shuffle of `n` 4-byte values (all first bytes, then all second bytes, ...): the
+/// exponent bytes of nearby floats repeat, which deflate then finds (as Blosc's filter).
+std::string Shuffle(const std::string& v) {
+  const size_t n = v.size() / 4;
+  std::string out(v.size(), '\0');
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t b = 0; b < 4; ++b) out[b * n + i] = v[4 * i + b];
+  }
+  return out;
+}
+
+std::string Unshuffle(const char* v, size_t bytes) {
+  const size_t n = bytes / 4;
+  std::string out(bytes, '\0');
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t b = 0; b < 4; ++b) out[4 * i + b] = v[b * n + i];
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string PackRecord(const std::string& r) {
+  std::string packed(r, 0, 76);  // origin + mask
+  std::string values;
+  for (int block = 0; block < 2; ++block) {  // distances, then weights
+    const char* v = r.data() + 76 + block * 2048;
+    for (int i = 0; i < 512; ++i) {
+      if ((static_cast<uint8_t>(r[12 + i / 8]) >> (i % 8)) & 1u) values.append(v + 4 * i, 4);
+    }
+  }
+  packed += Shuffle(values);
+  uLongf n = compressBound(packed.size());
+  std::string out(n, '\0');
+  compress2(reinterpret_cast<Bytef*>(out.data()), &n, reinterpret_cast<const Bytef*>(packed.data()),
+            packed.size(), Z_BEST_SPEED);
+  out.resize(n);
+  return out;
+}
+
+Result<std::string> UnpackRecord(const void* data, size_t size, float background_sdf) {
+  std::string packed(kLeafRecordBytes, '\0');
+  uLongf n = packed.size();
+  if (uncompress(reinterpret_cast<Bytef*>(packed.data()), &n, static_cast<const Bytef*>(data),
+                 size) != Z_OK ||
+      n < 76) {
+    return MakeError(ErrorCode::kCorrupt, "stored leaf does not decompress");
+  }
+  packed.resize(n);
+  int active = 0;
+  for (int i = 0; i < 512; ++i)
+    active += (static_cast<uint8_t>(packed[12 + i / 8]) >> (i % 8)) & 1u;
+  if (n != 76 + size_t(active) * 8)
+    return MakeError(ErrorCode::kCorrupt, "stored leaf has the wrong size for its mask");
+  const std::string values = Unshuffle(packed.data() + 76, packed.size() - 76);
+  std::string r(packed, 0, 76);
+  r.resize(kLeafRecordBytes);
+  const float zero = 0.0f;
+  size_t at = 0;
+  for (int block = 0; block < 2; ++block) {
+    char* dst = r.data() + 76 + block * 2048;
+    const float bg = block == 0 ? background_sdf : zero;
+    for (int i = 0; i < 512; ++i) {
+      if ((static_cast<uint8_t>(r[12 + i / 8]) >> (i % 8)) & 1u) {
+        std::memcpy(dst + 4 * i, values.data() + at, 4);
+        at += 4;
+      } else {
+        std::memcpy(dst + 4 * i, &bg, 4);
+      }
+    }
+  }
+  return r;
 }
 
 }  // namespace strata::mapping

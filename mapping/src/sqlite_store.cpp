@@ -52,27 +52,6 @@ struct Stmt {
   explicit operator bool() const { return s != nullptr; }
 };
 
-std::string Compress(const std::string& raw) {
-  uLongf n = compressBound(raw.size());
-  std::string out(n, '\0');
-  compress2(reinterpret_cast<Bytef*>(out.data()), &n, reinterpret_cast<const Bytef*>(raw.data()),
-            raw.size(), 6);
-  out.resize(n);
-  return out;
-}
-
-Result<std::string> Decompress(const void* data, int size) {
-  std::string out(kLeafRecordBytes, '\0');
-  uLongf n = out.size();
-  if (uncompress(reinterpret_cast<Bytef*>(out.data()), &n, static_cast<const Bytef*>(data), size) !=
-          Z_OK ||
-      n != kLeafRecordBytes) {
-    return MakeError(ErrorCode::kCorrupt, "leaf record does not decompress to " +
-                                              std::to_string(kLeafRecordBytes) + " bytes");
-  }
-  return out;
-}
-
 json SiteJson(const SiteSettings& s) {
   return {{"name", s.name},
           {"origin",
@@ -123,6 +102,7 @@ class SqliteStore final : public Store {
   }
 
   const SiteSettings& site() const override { return site_; }
+  float Background() const { return static_cast<float>(site_.tsdf.truncation_m); }
   std::string public_key_pem() const override { return public_pem_; }
 
   Result<std::vector<VersionRecord>> Versions() const override {
@@ -234,7 +214,8 @@ class SqliteStore final : public Store {
     Stmt st(db_, "SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z");
     sqlite3_bind_int64(st.s, 1, version);
     while (sqlite3_step(st.s) == SQLITE_ROW) {
-      auto raw = Decompress(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0));
+      auto raw =
+          UnpackRecord(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0), Background());
       if (!raw)
         return MakeError(ErrorCode::kCorrupt,
                          "version " + std::to_string(version) + ": " + raw.error().message);
@@ -251,7 +232,7 @@ class SqliteStore final : public Store {
     if (!st) return SqlError(db_, "prepare leaf insert");
     for (const auto& r : records) {
       const openvdb::Coord o = RecordOrigin(r);
-      const std::string z = Compress(r);
+      const std::string z = PackRecord(r);
       sqlite3_reset(st.s);
       sqlite3_bind_int64(st.s, 1, version);
       sqlite3_bind_int(st.s, 2, o.x());
@@ -268,7 +249,8 @@ class SqliteStore final : public Store {
     Stmt st(db_, sql);
     sqlite3_bind_int64(st.s, 1, version);
     while (sqlite3_step(st.s) == SQLITE_ROW) {
-      auto raw = Decompress(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0));
+      auto raw =
+          UnpackRecord(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0), Background());
       if (!raw)
         return MakeError(ErrorCode::kCorrupt,
                          "version " + std::to_string(version) + ": " + raw.error().message);

@@ -33,4 +33,12 @@ Result<void> ApplyLeafRecord(const std::string& record, TsdfVolume& volume);
 /// Origin of a record (no checks beyond the size).
 openvdb::Coord RecordOrigin(const std::string& record);
 
+/// The storage form of a record: origin, mask, then only the active voxels' distances
+/// and weights (inactive voxels always hold the background values), byte-shuffled and
+/// zlib-compressed.
+std::string PackRecord(const std::string& record);
+/// Back to the canonical record, given the volume's background distance (truncation).
+/// Errors: kCorrupt.
+Result<std::string> UnpackRecord(const void* data, size_t size, float background_sdf);
+
 }  // namespace strata::mapping
