@@ -15,11 +15,21 @@ build: setup
 	cmake --preset $(PRESET) -DSTRATA_WERROR=ON
 	cmake --build --preset $(PRESET)
 
-# Until ingest and serve exist, the demo simulates the reference survey and summarizes it.
+# Until the server and viewer exist, the demo simulates the reference survey and a dig
+# on the same site, ingests both into a store (true poses; localization is to come),
+# lists the versions and verifies the store. A second run reuses what exists.
+DEMO := demo-data
 demo: build
-	@test -f demo-data/bejanca/survey.slog || \
-	  $(STRATA) simulate --scenario bejanca --out demo-data/bejanca
-	$(STRATA) log info demo-data/bejanca/survey.slog
+	@test -f $(DEMO)/bejanca/survey.slog || \
+	  $(STRATA) simulate --scenario bejanca --out $(DEMO)/bejanca
+	@test -f $(DEMO)/dig/survey_2.slog || \
+	  $(STRATA) simulate --scenario excavation --base $(DEMO)/bejanca --out $(DEMO)/dig
+	$(STRATA) ingest $(DEMO)/bejanca/survey.slog --store $(DEMO)/store \
+	  --poses $(DEMO)/bejanca/truth/trajectory.tum --version-every 300
+	$(STRATA) ingest $(DEMO)/dig/survey_1.slog --store $(DEMO)/store --poses $(DEMO)/dig/truth/trajectory.tum
+	$(STRATA) ingest $(DEMO)/dig/survey_2.slog --store $(DEMO)/store --poses $(DEMO)/dig/truth/trajectory.tum
+	$(STRATA) versions --store $(DEMO)/store
+	$(STRATA) verify --store $(DEMO)/store
 
 unit: build
 	ctest --preset $(PRESET) -j2
