@@ -66,8 +66,12 @@ json VersionJson(const mapping::VersionRecord& v) {
       {"hash", mapping::ToHex(v.hash)}};
 }
 
-void RunVersions(const std::string& dir, bool as_json) {
+void RunVersions(const std::string& dir, bool as_json, bool public_key) {
   auto store = Unwrap(mapping::OpenSqliteStore(dir, mapping::OpenMode::kRead));
+  if (public_key) {
+    std::printf("%s", store->public_key_pem().c_str());
+    return;
+  }
   const auto versions = Unwrap(store->Versions());
   if (as_json) {
     json j = json::array();
@@ -132,11 +136,17 @@ void RegisterStoreCommands(CLI::App& app) {
   ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
   ingest->callback([o] { RunIngest(*o); });
 
-  auto vo = std::make_shared<std::pair<std::string, bool>>();
+  struct VersionsOptions {
+    std::string store;
+    bool json = false, public_key = false;
+  };
+  auto vo = std::make_shared<VersionsOptions>();
   auto* versions = app.add_subcommand("versions", "List the versions of a store");
-  versions->add_option("--store", vo->first, "store directory")->required();
-  versions->add_flag("--json", vo->second, "as JSON");
-  versions->callback([vo] { RunVersions(vo->first, vo->second); });
+  versions->add_option("--store", vo->store, "store directory")->required();
+  versions->add_flag("--json", vo->json, "as JSON");
+  versions->add_flag("--public-key", vo->public_key,
+                     "print the site's public key (PEM) instead, to publish for auditors");
+  versions->callback([vo] { RunVersions(vo->store, vo->json, vo->public_key); });
 
   auto so = std::make_shared<std::pair<std::string, std::string>>();
   auto* verify =

@@ -211,16 +211,12 @@ class SqliteStore final : public Store {
 
   Result<std::vector<std::string>> DeltaRecords(int64_t version) const override {
     std::vector<std::string> out;
-    Stmt st(db_, "SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z");
-    sqlite3_bind_int64(st.s, 1, version);
-    while (sqlite3_step(st.s) == SQLITE_ROW) {
-      auto raw =
-          UnpackRecord(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0), Background());
-      if (!raw)
-        return MakeError(ErrorCode::kCorrupt,
-                         "version " + std::to_string(version) + ": " + raw.error().message);
-      out.push_back(std::move(*raw));
-    }
+    auto r = ForEachRecord("SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z", version,
+                           [&](std::string record) -> Result<void> {
+                             out.push_back(std::move(record));
+                             return {};
+                           });
+    if (!r) return r.error();
     return out;
   }
 
@@ -245,18 +241,27 @@ class SqliteStore final : public Store {
     return {};
   }
 
-  Result<void> ApplyRows(const char* sql, int64_t version, TsdfVolume& out) const {
+  /// Calls `f` with every leaf record `sql` (bound to `version`) selects, unpacked.
+  template <class F>
+  Result<void> ForEachRecord(const char* sql, int64_t version, F&& f) const {
     Stmt st(db_, sql);
+    if (!st) return SqlError(db_, "prepare leaf query");
     sqlite3_bind_int64(st.s, 1, version);
     while (sqlite3_step(st.s) == SQLITE_ROW) {
       auto raw =
           UnpackRecord(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0), Background());
-      if (!raw)
+      if (!raw) {
         return MakeError(ErrorCode::kCorrupt,
                          "version " + std::to_string(version) + ": " + raw.error().message);
-      if (auto a = ApplyLeafRecord(*raw, out); !a) return a;
+      }
+      if (auto r = f(std::move(*raw)); !r) return r;
     }
     return {};
+  }
+
+  Result<void> ApplyRows(const char* sql, int64_t version, TsdfVolume& out) const {
+    return ForEachRecord(sql, version,
+                         [&](std::string record) { return ApplyLeafRecord(record, out); });
   }
 
   Result<std::vector<VersionRecord>> Query(const char* sql, const std::string& arg) const {

@@ -1,7 +1,9 @@
 // The strata CLI as a user runs it: exit codes, messages, counts.
 #include <gtest/gtest.h>
+
 #include <sys/wait.h>
 #include <unistd.h>
+#include "run_strata.h"
 
 #include <array>
 #include <cstdio>
@@ -14,21 +16,7 @@
 
 namespace {
 
-struct Run {
-  int exit_code;
-  std::string out;  // stdout + stderr
-};
-
-Run Strata(const std::string& args) {
-  const std::string cmd = std::string(STRATA_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+using strata::testing::Strata;
 
 class Cli : public ::testing::Test {
  protected:

@@ -1,8 +1,10 @@
 // strata ingest / versions / verify as a user runs them, and a kill -9 during ingest.
 #include <gtest/gtest.h>
+
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include "run_strata.h"
 
 #include <array>
 #include <chrono>
@@ -11,28 +13,17 @@
 #include <random>
 #include <thread>
 
+#include <fstream>
+
 #include "strata/mapping/leaf_codec.h"
+#include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Run {
-  int exit_code;
-  std::string out;
-};
-
-Run Strata(const std::string& args) {
-  const std::string cmd = std::string(STRATA_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+using strata::testing::Strata;
 
 /// Kill harness: runs `strata ARGS` as a child, SIGKILLs it after `after`, reaps it.
 /// @return true if it was still running when killed.
@@ -93,6 +84,17 @@ TEST_F(IngestCli, IngestListVerifyAndIngestAgainIsANoOp) {
   EXPECT_EQ(j[0]["source"]["log"], "survey.slog");
   EXPECT_GT(j[0]["counts"]["points"].get<int>(), 10000);
   EXPECT_EQ(Strata("verify --store " + store).exit_code, 0);
+  // Against the published public key, and against someone else's.
+  const auto pem = Strata("versions --public-key --store " + store);
+  ASSERT_NE(pem.out.find("BEGIN PUBLIC KEY"), std::string::npos);
+  const fs::path key = dir_ / "site-a.pub";
+  std::ofstream(key) << pem.out;
+  EXPECT_EQ(Strata("verify --store " + store + " --pubkey " + key.string()).exit_code, 0);
+  const fs::path other = dir_ / "other.pub";
+  std::ofstream(other) << strata::mapping::SiteKey::Generate().PublicPem();
+  const auto bad = Strata("verify --store " + store + " --pubkey " + other.string());
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.out.find("version 1"), std::string::npos) << bad.out;
   const auto again = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses());
   EXPECT_EQ(again.exit_code, 0);
   EXPECT_NE(again.out.find("already in the store"), std::string::npos) << again.out;
