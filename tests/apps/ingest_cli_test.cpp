@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include <fstream>
 
@@ -25,23 +26,42 @@ namespace fs = std::filesystem;
 
 using strata::testing::Strata;
 
-/// Kill harness: runs `strata ARGS` as a child, SIGKILLs it after `after`, reaps it.
-/// @return true if it was still running when killed.
-bool KillDuring(const std::vector<std::string>& args, std::chrono::milliseconds after) {
+/// Kill harness: runs `strata ARGS` as a child, waits until `ready()` holds (polled every
+/// 10 ms; e.g. "the store has N versions"), then `extra` longer, SIGKILLs and reaps it.
+/// Waiting on a condition rather than a fixed delay keeps the kill mid-run in fast
+/// (release) and slow (sanitizer) builds alike. @return true if it was killed mid-run.
+template <class Ready>
+bool KillWhen(const std::vector<std::string>& args, Ready&& ready, std::chrono::milliseconds extra,
+              std::chrono::seconds timeout = std::chrono::seconds(120)) {
   const pid_t pid = fork();
   if (pid == 0) {
     std::vector<char*> argv{const_cast<char*>(STRATA_BIN)};
     for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
-    freopen("/dev/null", "w", stdout);
+    if (!freopen("/dev/null", "w", stdout)) _exit(126);
     execv(STRATA_BIN, argv.data());
     _exit(127);
   }
-  std::this_thread::sleep_for(after);
-  const bool alive = kill(pid, SIGKILL) == 0;
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
   int status = 0;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return false;  // finished before the kill
+    if (ready()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::this_thread::sleep_for(extra);
+  const bool alive = kill(pid, SIGKILL) == 0;
   waitpid(pid, &status, 0);
   return alive && WIFSIGNALED(status);
+}
+
+/// Committed versions in a store, 0 if there is none (yet).
+size_t VersionCount(const std::string& store) {
+  if (!fs::exists(fs::path(store) / "store.sqlite")) return 0;
+  auto s = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kRead);
+  if (!s.ok()) return 0;
+  auto v = (*s)->Versions();
+  return v.ok() ? v->size() : 0;
 }
 
 class IngestCli : public ::testing::Test {
@@ -140,14 +160,17 @@ TEST_F(IngestCli, KillDuringIngestLeavesAConsistentStore) {
   int interrupted_with_versions = 0;
   for (int trial = 0; trial < 4; ++trial) {
     const std::string store = (dir_ / ("store-kill-" + std::to_string(trial))).string();
-    const auto delay = std::chrono::milliseconds(150 + rng() % 900);
-    const bool killed = KillDuring(
-        {"ingest", Log(), "--store", store, "--poses", Poses(), "--version-every", "2"}, delay);
+    // Kill at a random moment after a random number of committed versions.
+    const size_t after_versions = 1 + rng() % 4;
+    const auto delay = std::chrono::milliseconds(rng() % 200);
+    const bool killed = KillWhen(
+        {"ingest", Log(), "--store", store, "--poses", Poses(), "--version-every", "2"},
+        [&] { return VersionCount(store) >= after_versions; }, delay);
     if (!fs::exists(fs::path(store) / "store.sqlite")) continue;  // killed before creating it
     // The store opens, every committed version verifies, and no partial version shows.
     const auto v = Strata("verify --store " + store);
-    EXPECT_EQ(v.exit_code, 0) << "trial " << trial << " after " << delay.count()
-                              << " ms: " << v.out;
+    EXPECT_EQ(v.exit_code, 0) << "trial " << trial << ", killed " << delay.count()
+                              << " ms after version " << after_versions << ": " << v.out;
     auto s = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kWrite);
     ASSERT_TRUE(s.ok()) << s.error().message;  // the dead writer's lock is gone
     auto versions = (*s)->Versions();
