@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 namespace strata::ingest {
 
@@ -117,10 +118,13 @@ void ScanPreparer::PrepareMultibeam(const proto::MultibeamPing& ping, const Eige
                          img.bins() > 0 &&
                          img.intensity_u8().size() == size_t{img.beams()} * img.bins();
   // Without a logged profile, use the transducer's sound speed everywhere (straight rays).
-  const SoundSpeedProfile& ssp =
-      have_profile_ ? ssp_
-                    : SoundSpeedProfile(
-                          {0.0}, {ping.sound_speed_mps() > 0 ? ping.sound_speed_mps() : 1500.0});
+  std::optional<SoundSpeedProfile> fallback;
+  if (!have_profile_) {
+    fallback.emplace(
+        std::vector<double>{0.0},
+        std::vector<double>{ping.sound_speed_mps() > 0 ? ping.sound_speed_mps() : 1500.0});
+  }
+  const SoundSpeedProfile& ssp = have_profile_ ? ssp_ : *fallback;  // no copy per ping
   const double depth0 = std::max(0.0, water_level_m_ - origin.z());
   const double max_across = config_.max_abs_across_deg * M_PI / 180;
   const bool has_along = ping.along_angle_rad_size() == n;

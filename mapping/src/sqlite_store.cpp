@@ -115,12 +115,12 @@ class SqliteStore final : public Store {
   Result<VersionRecord> Commit(VersionRecord v, const TsdfVolume& volume,
                                const ChangeSet& changes) override {
     if (!key_) return MakeError(ErrorCode::kConflict, "store opened read-only");
-    auto all = Versions();
-    if (!all) return all.error();
+    auto last = Latest();
+    if (!last) return last.error();
     Digest parent_hash{};
-    v.id = all->empty() ? 1 : all->back().id + 1;
-    v.parent = all->empty() ? 0 : all->back().id;
-    if (!all->empty()) parent_hash = all->back().hash;
+    v.id = last->empty() ? 1 : last->back().id + 1;
+    v.parent = last->empty() ? 0 : last->back().id;
+    if (!last->empty()) parent_hash = last->back().hash;
     const std::vector<std::string> records = EncodeLeaves(volume, changes.leaves);
     v.leaves = records.size();
     v.delta_hash = DeltaHash(records);
@@ -182,9 +182,9 @@ class SqliteStore final : public Store {
 
   Result<void> Reconstruct(int64_t version, TsdfVolume& out) const override {
     if (version == 0) return {};
-    auto all = Versions();
-    if (!all) return all.error();
-    if (version < 0 || version > (all->empty() ? 0 : all->back().id)) {
+    auto last = Latest();
+    if (!last) return last.error();
+    if (version < 0 || version > (last->empty() ? 0 : last->back().id)) {
       return MakeError(ErrorCode::kNotFound, "no version " + std::to_string(version));
     }
     int64_t start = 0;
@@ -221,6 +221,11 @@ class SqliteStore final : public Store {
   }
 
  private:
+  /// The newest version (empty if none): one row, not the whole table.
+  Result<std::vector<VersionRecord>> Latest() const {
+    return Query("SELECT * FROM versions ORDER BY id DESC LIMIT 1", "");
+  }
+
   Result<void> InsertLeaves(const char* table, int64_t version,
                             const std::vector<std::string>& records) {
     const std::string sql = std::string("INSERT INTO ") + table + " VALUES(?,?,?,?,?)";
