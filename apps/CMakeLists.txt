@@ -4,6 +4,8 @@ add_executable(strata
   progress.cpp
   cmd_log.cpp
   cmd_simulate.cpp
-  cmd_store.cpp)
+  cmd_store.cpp
+  cmd_eval.cpp
+  cmd_localize.cpp)
 target_link_libraries(strata PRIVATE strata::ingest strata::log strata::mapping strata::sim
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)

@@ -12,7 +12,7 @@ namespace {
 struct SimulateOptions {
   std::string scenario, terrain, out, base, misalign;
   uint64_t seed = 1;
-  double duration_s = 0, ssp_offset_mps = 0, water_level_m = 0;
+  double duration_s = 0, ssp_offset_mps = 0, water_level_m = 0, usbl_outage_s = 0;
   bool noiseless = false, acoustic_image = false;
 };
 
@@ -28,6 +28,7 @@ void RunSimulate(const SimulateOptions& o) {
   config.noiseless = o.noiseless;
   config.water.ssp_logged_offset_mps = o.ssp_offset_mps;
   config.water_level_m = o.water_level_m;
+  if (o.usbl_outage_s > 0) config.usbl_outage_s = o.usbl_outage_s;
   config.mbes.acoustic_image = o.acoustic_image;
   if (!o.misalign.empty()) {
     if (std::sscanf(o.misalign.c_str(), "%lf,%lf", &config.misalign_deg, &config.misalign_m) != 2) {
@@ -72,6 +73,8 @@ void RegisterSimulateCommand(CLI::App& app) {
   cmd->add_option("--water-level", o->water_level_m, "water surface above the site datum, m");
   cmd->add_flag("--acoustic-image", o->acoustic_image,
                 "pings carry beams x range bins of intensity instead of detections (large)");
+  cmd->add_option("--usbl-outage", o->usbl_outage_s,
+                  "hrov: no USBL fixes for this many seconds in the middle of the mission");
   cmd->add_flag("--noiseless", o->noiseless, "turn every sensor error off (for tests)");
   cmd->callback([o] { RunSimulate(*o); });
 }

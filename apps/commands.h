@@ -33,7 +33,11 @@ inline void Unwrap(Result<void> r) {
 void RegisterLogCommands(CLI::App& app);
 /// `strata simulate`.
 void RegisterSimulateCommand(CLI::App& app);
+/// `strata localize`.
+void RegisterLocalizeCommand(CLI::App& app);
 /// `strata ingest`, `strata versions`, `strata verify`.
 void RegisterStoreCommands(CLI::App& app);
+/// `strata eval ape|rpe`, `strata calibrate`.
+void RegisterEvalCommands(CLI::App& app);
 
 }  // namespace strata::apps

@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   strata::apps::RegisterLogCommands(app);
   strata::apps::RegisterSimulateCommand(app);
   strata::apps::RegisterStoreCommands(app);
+  strata::apps::RegisterEvalCommands(app);
+  strata::apps::RegisterLocalizeCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -3,11 +3,15 @@
 # ingest .cpp files.
 add_subdirectory(log)
 add_library(strata_ingest STATIC
+  src/calibration.cpp
+  src/evaluation.cpp
   src/ingest_log.cpp
+  src/localizer.cpp
   src/pose_trajectory.cpp
   src/scan_prep.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)
 target_link_libraries(strata_ingest PUBLIC strata::log strata::mapping Eigen3::Eigen
-  PRIVATE strata_warnings nlohmann_json::nlohmann_json)
+  PRIVATE strata_warnings nlohmann_json::nlohmann_json Boost::headers ${GeographicLib_LIBRARIES})
+target_include_directories(strata_ingest PRIVATE ${GeographicLib_INCLUDE_DIRS})

@@ -21,7 +21,8 @@ target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib
 
 strata_test(apps_test SOURCES apps/cli_test.cpp apps/ingest_cli_test.cpp
   LIBS strata::log strata::mapping nlohmann_json::nlohmann_json)
-target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")
+target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>"
+  STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(apps_test strata)
 
 strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
@@ -29,3 +30,7 @@ strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
 target_compile_definitions(sim_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(mapping_sim_test SOURCES mapping/tsdf_sim_test.cpp
   LIBS strata::mapping strata::ingest strata::sim)
+strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test.cpp
+  LIBS strata::ingest nlohmann_json::nlohmann_json)
+target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)

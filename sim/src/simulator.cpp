@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -98,6 +99,12 @@ ingest::SoundSpeedProfile Ssp(const WaterParams& w, double offset_mps) {
                                    {w.ssp_surface_mps + offset_mps, w.ssp_deep_mps + offset_mps});
 }
 
+std::string FormatDouble(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.10g", v);
+  return b;
+}
+
 void SetVec(proto::Vector3* v, const Eigen::Vector3d& x) {
   v->set_x(x.x());
   v->set_y(x.y());
@@ -134,6 +141,9 @@ proto::LogHeader MakeHeader(const SimConfig& c, const Site& site, const Mounts& 
   (*h.mutable_metadata())["scenario"] = c.scenario;
   (*h.mutable_metadata())["seed"] = std::to_string(c.seed);
   (*h.mutable_metadata())["survey"] = std::to_string(survey);
+  // What a vehicle's navigation set-up knows about its site.
+  (*h.mutable_metadata())["magnetic_declination_deg"] = "-1.5";  // = SiteMagneticFieldNed
+  (*h.mutable_metadata())["water_density_kgpm3"] = FormatDouble(c.water.density_kgpm3);
   return h;
 }
 
@@ -187,6 +197,16 @@ Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_st
     }
     r.outage0 = best_t - c.gnss_outage_s / 2;
     r.outage1 = best_t + c.gnss_outage_s / 2;
+  }
+
+  // USBL outage (hrov) centred in the mission.
+  double usbl_off0 = 0, usbl_off1 = 0;
+  if (hrov && c.usbl_outage_s > 0) {
+    const double mid = 0.5 * (t_start + r.t1);
+    usbl_off0 = mid - c.usbl_outage_s / 2;
+    usbl_off1 = mid + c.usbl_outage_s / 2;
+    r.outage0 = usbl_off0;
+    r.outage1 = usbl_off1;
   }
 
   const ingest::SoundSpeedProfile ssp_true = Ssp(c.water, 0.0);
@@ -262,7 +282,9 @@ Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_st
         emit(t, "dvl");
       }
       if (n % Every(c.usbl.rate_hz) == 7) {
-        if (usbl.Sample(t, k, site.frame, ssp_true, site.water_level_m, rec.mutable_usbl())) {
+        const bool off = t >= usbl_off0 && t < usbl_off1;
+        if (usbl.Sample(t, k, site.frame, ssp_true, site.water_level_m, rec.mutable_usbl()) &&
+            !off) {
           emit(t, "usbl");
         } else {
           rec.Clear();
@@ -327,7 +349,8 @@ Result<SimSummary> Simulate(const SimConfig& c, const std::string& out_dir,
     json s = {{"log", name},           {"start_time_s", r->t0},
               {"end_time_s", r->t1},   {"path_length_m", r->path_length_m},
               {"records", r->records}, {"pings", r->pings}};
-    if (r->outage1 > r->outage0) s["gnss_outage_s"] = {r->outage0, r->outage1};
+    if (r->outage1 > r->outage0)
+      s[c.vehicle == "hrov" ? "usbl_outage_s" : "gnss_outage_s"] = {r->outage0, r->outage1};
     surveys.push_back(s);
     return r;
   };

@@ -104,6 +104,7 @@ struct SimConfig {
   int cross_lines = 1;
   double speed_mps = 1.2;
   double gnss_outage_s = 0;  ///< outage in the middle of the middle line
+  double usbl_outage_s = 0;  ///< hrov: no USBL fixes for this long, centred in the mission
   double hrov_depth_m = 0;   ///< hrov body depth
   // Header errors (--misalign DEG,M): what the vehicle believes vs the truth.
   double misalign_deg = 0, misalign_m = 0;
