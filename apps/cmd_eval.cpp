@@ -1,4 +1,5 @@
 // strata eval ape | eval rpe | calibrate
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <map>
@@ -22,6 +23,7 @@ struct EvalOptions {
   ingest::TrajectoryFormat format = ingest::TrajectoryFormat::kTum;
   ingest::EvalConfig config;
   bool json = false;
+  double from_s = -INFINITY, to_s = INFINITY;  ///< window on the estimate's times
 };
 
 const char* Unit(ingest::PoseRelation r) {
@@ -54,9 +56,20 @@ const char* Describe(ingest::PoseRelation r) {
 }
 
 ingest::MatchedPoses ReadAndAssociate(const std::string& ref_path, const std::string& est_path,
-                                      ingest::TrajectoryFormat format, double max_diff_s) {
+                                      ingest::TrajectoryFormat format, double max_diff_s,
+                                      double from_s = -INFINITY, double to_s = INFINITY) {
   const auto ref = Unwrap(ingest::ReadEvalTrajectory(ref_path, format));
-  const auto est = Unwrap(ingest::ReadEvalTrajectory(est_path, format));
+  auto est = Unwrap(ingest::ReadEvalTrajectory(est_path, format));
+  if (est.has_times() && (std::isfinite(from_s) || std::isfinite(to_s))) {
+    ingest::EvalTrajectory w;
+    for (size_t i = 0; i < est.t_s.size(); ++i) {
+      if (est.t_s[i] < from_s || est.t_s[i] > to_s) continue;
+      w.t_s.push_back(est.t_s[i]);
+      w.T_map_body.push_back(est.T_map_body[i]);
+    }
+    if (w.t_s.empty()) throw DataError(est_path + ": no pose in the --from/--to window");
+    est = std::move(w);
+  }
   auto m = ingest::Associate(ref, est, max_diff_s);
   if (!m.ok()) throw DataError(ref_path + " vs " + est_path + ": " + m.error().message);
   return std::move(m).value();
@@ -65,7 +78,8 @@ ingest::MatchedPoses ReadAndAssociate(const std::string& ref_path, const std::st
 void RunEval(const EvalOptions& o, bool rpe) {
   std::string why;
   if (!o.config.IsValid(&why)) throw CLI::ValidationError(why);
-  const auto matched = ReadAndAssociate(o.ref, o.est, o.format, o.config.max_diff_s);
+  const auto matched =
+      ReadAndAssociate(o.ref, o.est, o.format, o.config.max_diff_s, o.from_s, o.to_s);
   const auto r =
       Unwrap(rpe ? ingest::ComputeRpe(matched, o.config) : ingest::ComputeApe(matched, o.config));
   const auto& s = r.stats;
@@ -232,6 +246,8 @@ void AddEvalOptions(CLI::App* cmd, EvalOptions* o, const char* est_help) {
   cmd->add_option("--max-diff", o->config.max_diff_s, "max time difference of associated poses, s")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_option("--from", o->from_s, "evaluate only estimate poses at or after this time (s)");
+  cmd->add_option("--to", o->to_s, "evaluate only estimate poses at or before this time (s)");
   cmd->add_flag("--json", o->json, "print the statistics as one JSON object");
 }
 

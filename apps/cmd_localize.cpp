@@ -11,7 +11,7 @@ namespace strata::apps {
 namespace {
 
 struct LocalizeArgs {
-  std::string log, out, report, at = "20";
+  std::string log, out, report, fixes, at = "20";
   bool no_smooth = false;
   ingest::LocalizerOptions o;
 };
@@ -53,6 +53,7 @@ void RunLocalize(LocalizeArgs& a) {
   if (cov.size() > 4 && cov.substr(cov.size() - 4) == ".tum") cov.resize(cov.size() - 4);
   cov += ".cov.jsonl";
   Unwrap(ingest::WritePosesTum(out, a.out, cov));
+  if (!a.fixes.empty()) Unwrap(ingest::WritePosesTum(r.fixes, a.fixes, ""));
   const auto& rep = r.report;
   if (!a.report.empty()) {
     std::ofstream f(a.report);
@@ -97,6 +98,8 @@ void RegisterLocalizeCommand(CLI::App& app) {
                 "output times: 'scans' (every scan record), 'nodes' (the filter's), or a rate "
                 "in Hz")
       ->capture_default_str();
+  c->add_option("--fixes", a->fixes,
+                "also write the raw position fixes (USBL, GNSS) as body-origin TUM poses");
   c->add_flag("--no-smooth", a->no_smooth, "forward filter only (what a live system has)");
   c->add_option("--align-s", a->o.align_s,
                 "the vehicle holds still for this long at the start (static alignment)")

@@ -3,8 +3,10 @@
 #include <GeographicLib/NormalGravity.hpp>
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
+#include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -91,16 +93,23 @@ Eigen::RowVector3d YawJacobianLocal(const Mat3& r) {
 
 enum class Kind : uint8_t { kImu, kDvl, kUsbl, kPressure, kGnss, kSvp, kSvs };
 
+/// One record, compact (most are IMU samples): a, b, c = rate, specific force, field.
 struct Event {
   double t = 0;
   Kind kind = Kind::kImu;
   bool flag = false;  // imu: has mag; dvl: bottom lock; gnss: has heading
   int source = 0;     // index into the source table
-  int kind2 = 0;      // usbl kind
+  int aux = -1;       // index of the aid's extra fields
   Vec3 a = Vec3::Zero(), b = Vec3::Zero(), c = Vec3::Zero();
+  double s1 = 0;
+};
+
+/// The rest of an aid record.
+struct Aux {
+  int kind2 = 0;  // usbl kind, gnss fix, profile index
   Mat3 cov = Mat3::Zero();
   Quat q = Quat::Identity();
-  double s1 = 0, s2 = 0;
+  double s2 = 0;
 };
 
 struct Extrinsic {
@@ -183,8 +192,14 @@ class Eskf {
 
 struct Node {
   double t = 0;
-  Nominal x_pred, x;  // x: filtered, then smoothed
-  Mat15 P_pred, P, phi;
+  Nominal x;  // filtered, then smoothed
+  Mat15 P;
+};
+/// What the smoother needs of a node besides the filtered state: the prediction into it
+/// and the transition from the previous node.
+struct Prediction {
+  Nominal x_pred;
+  Mat15 P_pred, phi;
 };
 
 /// Hard-iron offset by a least-squares circle fit of the horizontal body components
@@ -286,20 +301,23 @@ Result<void> WritePosesTum(const std::vector<PoseWithCov>& poses, const std::str
     cov.open(cov_path);
     if (!cov) return MakeError(ErrorCode::kIo, "cannot write " + cov_path);
   }
-  char line[512];
+  char line[1024];
   for (const PoseWithCov& p : poses) {
     const auto& q = p.pose.q_map_body;
     std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.t,
                   p.pose.p_map.x(), p.pose.p_map.y(), p.pose.p_map.z(), q.x(), q.y(), q.z(), q.w());
     tum << line;
     if (cov.is_open()) {
-      std::snprintf(line, sizeof line, "{\"t\":%.6f,\"cov\":[", p.t);
-      cov << line;
+      // to_chars: the sidecar has 36 numbers a line; printf would dominate the run.
+      char* w = line + std::snprintf(line, sizeof line, "{\"t\":%.6f,\"cov\":[", p.t);
       for (int i = 0; i < 36; ++i) {
-        std::snprintf(line, sizeof line, "%s%.6e", i ? "," : "", p.cov(i / 6, i % 6));
-        cov << line;
+        if (i) *w++ = ',';
+        w = std::to_chars(w, line + sizeof line - 4, p.cov(i / 6, i % 6),
+                          std::chars_format::scientific, 6)
+                .ptr;
       }
-      cov << "]}\n";
+      std::memcpy(w, "]}\n", 3);
+      cov.write(line, w + 3 - line);
     }
   }
   tum.close();
@@ -413,8 +431,9 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
 
   // 1. Read the navigation records into memory (compact), and the scan times.
   std::vector<Event> ev;
+  std::vector<Aux> aux;
   std::vector<SoundSpeedProfile> profiles;
-  std::map<int, double> last_t;
+  double t_latest = -INFINITY;
   proto::LogRecord r;
   for (;;) {
     auto more = reader.Next(r);
@@ -427,6 +446,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
       continue;
     }
     Event e;
+    Aux ax;
     e.t = r.t();
     if (!std::isfinite(e.t)) continue;
     switch (r.payload_case()) {
@@ -443,15 +463,15 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
         e.kind = Kind::kDvl;
         e.flag = d.valid() && d.track() == proto::Dvl::BOTTOM && d.has_v_dvl_mps();
         e.a = ToVec(d.v_dvl_mps());
-        e.cov = Cov3(d.velocity_cov_m2ps2(), o.dvl_sigma_floor_mps);
+        ax.cov = Cov3(d.velocity_cov_m2ps2(), o.dvl_sigma_floor_mps);
         e.s1 = d.sound_speed_mps();
         break;
       }
       case proto::LogRecord::kUsbl: {
         const auto& u = r.usbl();
         e.kind = Kind::kUsbl;
-        e.kind2 = u.kind();
-        e.cov = Cov3(u.cov_m2(), 0.0);
+        ax.kind2 = u.kind();
+        ax.cov = Cov3(u.cov_m2(), 0.0);
         e.s1 = u.sound_speed_mps();
         if (u.has_p_transceiver_target_m() && u.has_reference_geodetic() &&
             u.has_q_ned_transceiver()) {
@@ -460,7 +480,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           e.b = mapping::EnuToNed(site.ToEnu({g.lat_deg(), g.lon_deg(), g.height_m()}));
           e.a = ToVec(u.p_transceiver_target_m());
           const auto& q = u.q_ned_transceiver();
-          e.q = Quat(q.w(), q.x(), q.y(), q.z()).normalized();
+          ax.q = Quat(q.w(), q.x(), q.y(), q.z()).normalized();
           e.flag = true;
         } else if (u.has_target_geodetic()) {
           const auto& g = u.target_geodetic();
@@ -468,7 +488,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           e.a.setZero();
           e.flag = false;  // already georeferenced
         } else {
-          e.kind2 = -1;  // unusable
+          ax.kind2 = -1;  // unusable
         }
         break;
       }
@@ -479,14 +499,14 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
       case proto::LogRecord::kGnss: {
         const auto& g = r.gnss();
         e.kind = Kind::kGnss;
-        e.kind2 = g.fix();
+        ax.kind2 = g.fix();
         const auto& p = g.position();
         e.a = mapping::EnuToNed(site.ToEnu({p.lat_deg(), p.lon_deg(), p.height_m()}));
         const Mat3 c_enu = Cov3(g.cov_enu_m2(), 0.01);
-        e.cov = mapping::R_enu_ned().transpose() * c_enu * mapping::R_enu_ned();
+        ax.cov = mapping::R_enu_ned().transpose() * c_enu * mapping::R_enu_ned();
         e.flag = g.has_heading_rad();
         e.s1 = g.heading_rad();
-        e.s2 = g.has_heading_sigma_rad() ? g.heading_sigma_rad() : 0.01;
+        ax.s2 = g.has_heading_sigma_rad() ? g.heading_sigma_rad() : 0.01;
         break;
       }
       case proto::LogRecord::kSoundSpeedProfile: {
@@ -498,7 +518,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           continue;  // a malformed profile is not used
         }
         e.kind = Kind::kSvp;
-        e.kind2 = static_cast<int>(profiles.size()) - 1;
+        ax.kind2 = static_cast<int>(profiles.size()) - 1;
         break;
       }
       case proto::LogRecord::kSoundSpeed:
@@ -509,13 +529,17 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
         continue;
     }
     e.source = source_index(r.source());
-    if (auto [it, fresh] = last_t.try_emplace(e.source, e.t); !fresh) {
-      if (e.t < it->second) ++rep.out_of_order;
-      it->second = std::max(it->second, e.t);
+    if (e.t < t_latest) ++rep.out_of_order;
+    t_latest = std::max(t_latest, e.t);
+    if (e.kind != Kind::kImu) {
+      e.aux = static_cast<int>(aux.size());
+      aux.push_back(ax);
     }
     ev.push_back(e);
   }
-  std::stable_sort(ev.begin(), ev.end(), [](const Event& a, const Event& b) { return a.t < b.t; });
+  auto by_time = [](const Event& a, const Event& b) { return a.t < b.t; };
+  if (!std::is_sorted(ev.begin(), ev.end(), by_time))
+    std::stable_sort(ev.begin(), ev.end(), by_time);
   std::sort(result.scan_times.begin(), result.scan_times.end());
 
   // Dual-antenna heading is reported as its own sensor, "<gnss source>.heading".
@@ -596,7 +620,9 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
 
   // 4. Forward filter.
   std::vector<Node> nodes;
+  std::vector<Prediction> predictions;  // parallel to nodes when smoothing
   nodes.reserve(static_cast<size_t>((ev.back().t - ev.front().t) / o.node_interval_s * 1.5) + 16);
+  if (o.smooth) predictions.reserve(nodes.capacity());
   bool started = false;
   double t_cur = 0, t_node = 0;
   Vec3 w_last = Vec3::Zero(), f_last = Vec3::Zero();
@@ -609,12 +635,8 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
 
   auto new_node = [&]() {
     if (!nodes.empty() && !f.propagated) return;  // same state as the last node
-    Node n;
-    n.t = t_cur;
-    n.x_pred = n.x = f.x;
-    n.P_pred = n.P = f.P;
-    n.phi = f.phi;
-    nodes.push_back(std::move(n));
+    nodes.push_back({t_cur, f.x, f.P});
+    if (o.smooth) predictions.push_back({f.x, f.P, f.phi});
     f.phi.setIdentity();
     f.propagated = false;
     t_node = t_cur;
@@ -661,14 +683,25 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
     new_node();
   };
 
+  // The raw fixes as body-origin positions (the lever arm through the current attitude).
+  auto add_fix = [&](double t, const Vec3& p_ned, const Mat3& cov_ned) {
+    PoseWithCov p;
+    p.t = t;
+    p.pose.p_map = mapping::NedToEnu(p_ned);
+    p.pose.q_map_body = mapping::NedToEnu(f.x.q);
+    p.cov.block<3, 3>(0, 0) = mapping::R_enu_ned() * cov_ned * mapping::R_enu_ned().transpose();
+    result.fixes.push_back(p);
+  };
   const size_t n_ev = ev.size();
   for (size_t i = 0; i < n_ev; ++i) {
     const Event& e = ev[i];
     if (progress && i % 65536 == 0) progress(0.7 + 0.25 * double(i) / double(n_ev));
     const Extrinsic& x = extr[e.source];
     Stats& st = stats[e.source];
+    static const Aux kNoAux;
+    const Aux& ax = e.aux >= 0 ? aux[e.aux] : kNoAux;
     if (e.kind == Kind::kSvp) {
-      profile = e.kind2;
+      profile = ax.kind2;
       continue;
     }
     if (e.kind == Kind::kSvs) {
@@ -716,22 +749,22 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
       continue;
     }
     // Position fixes may start the filter; everything else waits for it.
-    const bool is_fix = (e.kind == Kind::kUsbl && e.kind2 >= 0) ||
-                        (e.kind == Kind::kGnss && e.kind2 != proto::Gnss::NO_FIX);
+    const bool is_fix = (e.kind == Kind::kUsbl && ax.kind2 >= 0) ||
+                        (e.kind == Kind::kGnss && ax.kind2 != proto::Gnss::NO_FIX);
     if (!started) {
       if (!is_fix || e.t < t_imu0) {
         ++st.rep.unusable;
         continue;
       }
       if (e.kind == Kind::kGnss) {
-        start_filter(e.a, e.cov, x.t, e.t);
+        start_filter(e.a, ax.cov, x.t, e.t);
       } else {
         // Raw USBL without compensation for the start; later fixes are compensated.
-        const Vec3 p = e.flag ? Vec3(e.b + e.q * e.a) : e.b;
+        const Vec3 p = e.flag ? Vec3(e.b + ax.q * e.a) : e.b;
         const Mat3 c =
-            e.flag ? Mat3(e.q.toRotationMatrix() * e.cov * e.q.toRotationMatrix().transpose())
-                   : e.cov;
-        if (e.kind2 == proto::Usbl::INVERTED_USBL) {
+            e.flag ? Mat3(ax.q.toRotationMatrix() * ax.cov * ax.q.toRotationMatrix().transpose())
+                   : ax.cov;
+        if (ax.kind2 == proto::Usbl::INVERTED_USBL) {
           ++st.rep.unusable;
           continue;
         }
@@ -744,12 +777,12 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
     const Mat3 Rnb = f.x.q.toRotationMatrix();
     switch (e.kind) {
       case Kind::kUsbl: {
-        if (e.kind2 < 0) {
+        if (ax.kind2 < 0) {
           ++st.rep.unusable;
           break;
         }
         Vec3 z, lever = x.t;
-        Mat3 R = e.cov;
+        Mat3 R = ax.cov;
         if (e.flag) {
           // Sound speed compensation: scale the range by the profile's mean speed over
           // the path against the speed the system used.
@@ -762,21 +795,22 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
               c += profiles[profile].SpeedAt(d_ref + (k + 0.5) / 16 * (d_tgt - d_ref)) / 16;
             scale = c / e.s1;
           }
-          const Mat3 Rq = e.q.toRotationMatrix();
-          if (e.kind2 == proto::Usbl::INVERTED_USBL) {
+          const Mat3 Rq = ax.q.toRotationMatrix();
+          if (ax.kind2 == proto::Usbl::INVERTED_USBL) {
             // Transceiver on the vehicle, fixed beacon at the reference: the beacon is at
             // p + R_nb (t_trx + R_body_trx * rel).
             z = e.b;
             lever = x.t + x.r * (scale * e.a);
-            R = Rnb * x.r * e.cov * x.r.transpose() * Rnb.transpose() * scale * scale;
+            R = Rnb * x.r * ax.cov * x.r.transpose() * Rnb.transpose() * scale * scale;
           } else {
             z = e.b + Rq * (scale * e.a);
-            R = Rq * e.cov * Rq.transpose() * scale * scale;
+            R = Rq * ax.cov * Rq.transpose() * scale * scale;
           }
         } else {
           z = e.b;
         }
         R += Mat3::Identity() * o.usbl_sigma_floor_m * o.usbl_sigma_floor_m;
+        add_fix(e.t, z - Rnb * lever, R);
         const Vec3 res = z - (f.x.p + Rnb * lever);
         Eigen::Matrix<double, 3, 15> H = Eigen::Matrix<double, 3, 15>::Zero();
         H.block<3, 3>(0, kP).setIdentity();
@@ -785,15 +819,16 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
         break;
       }
       case Kind::kGnss: {
-        if (e.kind2 == proto::Gnss::NO_FIX) {
+        if (ax.kind2 == proto::Gnss::NO_FIX) {
           ++st.rep.unusable;
           break;
         }
+        add_fix(e.t, e.a - Rnb * x.t, ax.cov);
         const Vec3 res = e.a - (f.x.p + Rnb * x.t);
         Eigen::Matrix<double, 3, 15> H = Eigen::Matrix<double, 3, 15>::Zero();
         H.block<3, 3>(0, kP).setIdentity();
         H.block<3, 3>(0, kTh) = -Rnb * Skew(x.t);
-        apply(res, H, Mat3(e.cov), e.source, e.t);
+        apply(res, H, Mat3(ax.cov), e.source, e.t);
         if (e.flag) {
           // Dual-antenna heading: the heading of the body x axis (antenna baseline
           // along x assumed).
@@ -803,7 +838,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           Eigen::Matrix<double, 1, 1> hr(WrapPi(e.s1 - Yaw(Rn)));
           Eigen::Matrix<double, 1, 15> Hh = Eigen::Matrix<double, 1, 15>::Zero();
           Hh.block<1, 3>(0, kTh) = YawJacobianLocal(Rn);
-          Eigen::Matrix<double, 1, 1> Rh(std::max(e.s2, 1e-3) * std::max(e.s2, 1e-3));
+          Eigen::Matrix<double, 1, 1> Rh(std::max(ax.s2, 1e-3) * std::max(ax.s2, 1e-3));
           apply(hr, Hh, Rh, hs, e.t);
         }
         break;
@@ -824,7 +859,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
         H.block<3, 3>(0, kV) = Rdb * Rnb.transpose();
         H.block<3, 3>(0, kTh) = Rdb * Skew(u);
         H.block<3, 3>(0, kBg) = Rdb * Skew(x.t);
-        apply(res, H, Mat3(e.cov * scale * scale), e.source, e.t);
+        apply(res, H, Mat3(ax.cov * scale * scale), e.source, e.t);
         break;
       }
       case Kind::kPressure: {
@@ -861,11 +896,12 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
     for (size_t k = nodes.size() - 1; k-- > 0;) {
       Node& a = nodes[k];
       const Node& b = nodes[k + 1];
-      const Mat15 PhiP = b.phi * a.P;  // Phi P_k|k
-      const Mat15 C = b.P_pred.ldlt().solve(PhiP).transpose();
-      const Vec15 d = Minus(b.x, b.x_pred);
+      const Prediction& bp = predictions[k + 1];
+      const Mat15 PhiP = bp.phi * a.P;  // Phi P_k|k
+      const Mat15 C = bp.P_pred.ldlt().solve(PhiP).transpose();
+      const Vec15 d = Minus(b.x, bp.x_pred);
       a.x = Plus(a.x, C * d);
-      a.P = a.P + C * (b.P - b.P_pred) * C.transpose();
+      a.P = a.P + C * (b.P - bp.P_pred) * C.transpose();
       a.P = 0.5 * (a.P + a.P.transpose()).eval();
     }
     rep.smoothed = true;

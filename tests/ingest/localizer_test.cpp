@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <vector>
 
 #include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
@@ -361,6 +362,88 @@ TEST_F(HrovMission, UsblOutageDriftIsUnderOnePercentOfDistance) {
   }
   RecordProperty("outage_drift_m", std::to_string(drift));
   EXPECT_LT(drift, 0.01 * dist) << "drift " << drift << " m over " << dist << " m";
+}
+
+/// Copies a log, passing each record through `edit` (which may hold records back: it
+/// returns the records to write now).
+template <class Edit>
+void RewriteLog(const fs::path& in, const fs::path& out, Edit edit) {
+  auto reader = LogReader::Open(in.string());
+  ASSERT_TRUE(reader.ok());
+  auto w = LogWriter::Open(out.string(), (*reader)->header());
+  ASSERT_TRUE(w.ok());
+  proto::LogRecord r;
+  while (*(*reader)->Next(r)) {
+    for (const proto::LogRecord& x : edit(r)) ASSERT_TRUE((*w)->Write(x).ok());
+  }
+  for (const proto::LogRecord& x : edit(proto::LogRecord())) ASSERT_TRUE((*w)->Write(x).ok());
+  ASSERT_TRUE((*w)->Close().ok());
+}
+
+double MaxDifference(const LocalizationResult& a, const LocalizationResult& b) {
+  double worst = 0;
+  for (double t = a.nodes.front().t; t < a.nodes.back().t; t += 0.5) {
+    PoseWithCov pa, pb;
+    if (!a.At(t, pa) || !b.At(t, pb)) continue;
+    worst = std::max(worst, (pa.pose.p_map - pb.pose.p_map).norm());
+  }
+  return worst;
+}
+
+TEST_F(HrovMission, OutOfOrderRecordsGiveTheSameTrajectory) {
+  // Every DVL and USBL record arrives 0.3 s late (after the IMU records that follow it),
+  // as when instruments log through separate buffers.
+  const fs::path out = TempDir("hrov") / "late.slog";
+  std::vector<proto::LogRecord> held;
+  RewriteLog(Log("hrov"), out, [&](const proto::LogRecord& r) {
+    std::vector<proto::LogRecord> now;
+    const bool end = !r.has_t();
+    for (auto it = held.begin(); it != held.end();) {
+      if (end || r.t() >= it->t() + 0.3) {
+        now.push_back(*it);
+        it = held.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    if (!end && (r.has_dvl() || r.has_usbl())) {
+      held.push_back(r);
+    } else if (!end) {
+      now.push_back(r);
+    }
+    return now;
+  });
+  const auto clean = LocalizeLog(Log("hrov").string());
+  const auto late = LocalizeLog(out.string());
+  ASSERT_TRUE(clean.ok() && late.ok());
+  EXPECT_GT(late->report.out_of_order, 1000u);
+  EXPECT_EQ(late->report.sensors.at("usbl").accepted, clean->report.sensors.at("usbl").accepted);
+  EXPECT_LT(MaxDifference(*clean, *late), 1e-6);
+}
+
+TEST_F(HrovMission, UsblRangesAreCompensatedForSoundSpeed) {
+  // The USBL system assumed a sound speed 2 % too fast: its ranges are 2 % long. The log's
+  // profile is right, so the localizer scales them back.
+  const fs::path out = TempDir("hrov") / "fast.slog";
+  RewriteLog(Log("hrov"), out, [&](const proto::LogRecord& r) {
+    if (!r.has_t()) return std::vector<proto::LogRecord>{};
+    proto::LogRecord x = r;
+    if (x.has_usbl()) {
+      auto* u = x.mutable_usbl();
+      u->set_sound_speed_mps(u->sound_speed_mps() * 1.02);
+      auto* p = u->mutable_p_transceiver_target_m();
+      p->set_x(p->x() * 1.02);
+      p->set_y(p->y() * 1.02);
+      p->set_z(p->z() * 1.02);
+    }
+    return std::vector<proto::LogRecord>{x};
+  });
+  const auto truth = TruthOf("hrov");
+  const auto clean = LocalizeLog(Log("hrov").string());
+  const auto fast = LocalizeLog(out.string());
+  ASSERT_TRUE(clean.ok() && fast.ok());
+  EXPECT_LT(MaxDifference(*clean, *fast), 0.02);
+  EXPECT_LT(Ape(*fast, truth, 0, 1e18).rms_m, 0.1);
 }
 
 TEST_F(HrovMission, InjectedTenMetreUsblOutliersDoNotMoveTheEstimate) {

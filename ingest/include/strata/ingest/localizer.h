@@ -19,6 +19,10 @@
 /// reported per sensor. Offline, a Rauch-Tung-Striebel smoother runs backward over the
 /// filter's nodes (one per update time, at least every `node_interval_s`).
 ///
+/// Records out of time order (instruments logging through separate buffers) are sorted
+/// in before filtering: offline the whole log is in memory (a few hundred bytes per
+/// navigation record; scans are skipped), so any delay is handled, and counted.
+///
 /// Simplifications, stated: Earth rotation (15 deg/h) and Coriolis are not modelled (the
 /// simulator's IMU does not sense them either); USBL and DVL acoustic compensation scales
 /// ranges and velocities by the ratio of the profile's sound speed to the instrument's,
@@ -92,7 +96,7 @@ struct PoseWithCov {
 struct LocalizerReport {
   std::map<std::string, SensorReport> sensors;  ///< by record source
   uint64_t imu_samples = 0;
-  uint64_t out_of_order = 0;  ///< records earlier than their predecessor of the same source
+  uint64_t out_of_order = 0;  ///< records earlier than a record before them (sorted in)
   uint64_t imu_gaps = 0;      ///< IMU steps longer than 5x nominal (bridged with held data)
   double t0 = 0, t1 = 0;      ///< filtered span
   // Initialization.
@@ -112,6 +116,10 @@ struct LocalizerReport {
 struct LocalizationResult {
   /// Smoothed (or filtered) poses at the filter's nodes, time increasing.
   std::vector<PoseWithCov> nodes;
+  /// The raw position fixes (USBL, GNSS) after the filter started, as body-origin
+  /// positions (lever arm taken off through the filter's attitude at the time), gated or
+  /// not, with their covariance: what the fused trajectory is compared against.
+  std::vector<PoseWithCov> fixes;
   /// Times of the scan records (multibeam, range scans) seen in the log.
   std::vector<double> scan_times;
   LocalizerReport report;
