@@ -16,18 +16,18 @@ build: setup
 	cmake --build --preset $(PRESET)
 
 # Until the server and viewer exist, the demo simulates the reference survey and a dig
-# on the same site, ingests both into a store (true poses; localization is to come),
-# lists the versions and verifies the store. A second run reuses what exists.
+# on the same site, ingests both into a store (poses: each log localized by its own
+# navigation records), lists the versions and verifies the store. A second run reuses
+# what exists.
 DEMO := demo-data
 demo: build
 	@test -f $(DEMO)/bejanca/survey.slog || \
 	  $(STRATA) simulate --scenario bejanca --out $(DEMO)/bejanca
 	@test -f $(DEMO)/dig/survey_2.slog || \
 	  $(STRATA) simulate --scenario excavation --base $(DEMO)/bejanca --out $(DEMO)/dig
-	$(STRATA) ingest $(DEMO)/bejanca/survey.slog --store $(DEMO)/store \
-	  --poses $(DEMO)/bejanca/truth/trajectory.tum --version-every 300
-	$(STRATA) ingest $(DEMO)/dig/survey_1.slog --store $(DEMO)/store --poses $(DEMO)/dig/truth/trajectory.tum
-	$(STRATA) ingest $(DEMO)/dig/survey_2.slog --store $(DEMO)/store --poses $(DEMO)/dig/truth/trajectory.tum
+	$(STRATA) ingest $(DEMO)/bejanca/survey.slog --store $(DEMO)/store --version-every 300
+	$(STRATA) ingest $(DEMO)/dig/survey_1.slog --store $(DEMO)/store
+	$(STRATA) ingest $(DEMO)/dig/survey_2.slog --store $(DEMO)/store
 	$(STRATA) versions --store $(DEMO)/store
 	$(STRATA) verify --store $(DEMO)/store
 

@@ -30,6 +30,7 @@ void RunIngest(const ingest::IngestOptions& o) {
     std::printf("; nothing to do\n");
     return;
   }
+  if (s.localized) std::printf("poses: localized from the log's navigation records\n");
   std::printf("committed %zu version(s):", s.versions.size());
   for (auto v : s.versions) std::printf(" %lld", static_cast<long long>(v));
   const auto& p = s.prep;
@@ -125,7 +126,8 @@ void RegisterStoreCommands(CLI::App& app) {
       ->required();
   ingest
       ->add_option("--poses", o->poses_path,
-                   "trajectory T_map_body (TUM); default: the log's pose records")
+                   "trajectory T_map_body (TUM); default: the log's pose records, else the log "
+                   "localized (strata localize)")
       ->check(CLI::ExistingFile);
   ingest
       ->add_option("--version-every", o->version_every_s,

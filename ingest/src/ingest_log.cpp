@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
 #include "strata/mapping/store.h"
 
@@ -36,8 +37,8 @@ std::string CalibrationJson(const proto::LogHeader& h) {
   return j.dump();
 }
 
-std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
-                           bool log_complete) {
+std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
+                           bool has_pose_records) {
   return json{{"log_complete", log_complete},
               {"tsdf",
                {{"voxel_m", t.voxel_m},
@@ -49,8 +50,9 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
               {"weight", o.weight},
               {"batch_pings", o.batch_pings},
               {"version_every_s", o.version_every_s},
-              {"poses", o.poses_path.empty() ? "log pose records"
-                                             : fs::path(o.poses_path).filename().string()},
+              {"poses", !o.poses_path.empty() ? fs::path(o.poses_path).filename().string()
+                        : has_pose_records    ? "log pose records"
+                                              : "strata localize (ESKF + RTS smoother)"},
               {"scan_prep",
                {{"min_range_m", o.prep.min_range_m},
                 {"max_range_m", o.prep.max_range_m},
@@ -102,10 +104,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     trajectory = std::move(*t);
   } else if (!pose_t.empty()) {
     trajectory = PoseTrajectory(std::move(pose_t), std::move(poses));
-  } else {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     o.log_path + " has no pose records: give --poses TRAJ.tum");
   }
+  const bool localize = trajectory.size() == 0;  // after the already-ingested check
 
   // The store, and the map as of its latest version.
   auto store = fs::exists(fs::path(o.store_dir) / "store.sqlite")
@@ -126,6 +126,18 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       return out;
     }
     resume_after = std::max(resume_after, v.data_t1_s);
+  }
+  if (localize) {
+    // No poses given and none in the log: fuse its navigation records (localizer.h).
+    LocalizerOptions lo;
+    lo.skip_corrupt = o.skip_corrupt;
+    auto loc = LocalizeLog(o.log_path, lo);
+    if (!loc)
+      return MakeError(loc.error().code, loc.error().message +
+                                             " (the log has no pose records either; give "
+                                             "--poses TRAJ.tum)");
+    trajectory = loc->Trajectory();
+    out.localized = true;
   }
   auto all = (*store)->Versions();
   if (!all) return all.error();
@@ -161,7 +173,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     v.log_name = fs::path(o.log_path).filename().string();
     v.log_sha256 = out.log_sha256;
     v.software = "strata 0.1.0";
-    v.parameters = ParametersJson(o, volume.config(), last);
+    v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty());
     v.calibration = CalibrationJson(header);
     v.pings = v_scans;
     v.points = prep.stats().kept - v_prep_start.kept;

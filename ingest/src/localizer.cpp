@@ -376,7 +376,7 @@ std::string ReportJson(const LocalizerReport& r) {
 Result<LocalizationResult> LocalizeLog(const std::string& log_path, const LocalizerOptions& o,
                                        const std::function<void(double)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();
-  auto reader_r = LogReader::Open(log_path);
+  auto reader_r = LogReader::Open(log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader_r) return reader_r.error();
   LogReader& reader = **reader_r;
   const proto::LogHeader& h = reader.header();

@@ -16,6 +16,7 @@
 
 #include <fstream>
 
+#include "strata/ingest/log_writer.h"
 #include "strata/mapping/leaf_codec.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
@@ -131,10 +132,32 @@ TEST_F(IngestCli, ASecondWriterGetsAClearError) {
   EXPECT_NE(r.out.find("another process"), std::string::npos) << r.out;
 }
 
-TEST_F(IngestCli, MissingPosesIsADataError) {
-  const auto r = Strata("ingest " + Log() + " --store " + (dir_ / "store-c").string());
+TEST_F(IngestCli, WithoutPosesTheLogIsLocalized) {
+  const std::string store = (dir_ / "store-c").string();
+  const auto r = Strata("ingest " + Log() + " --store " + store);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("localized"), std::string::npos) << r.out;
+  const auto v = Strata("versions --json --store " + store);
+  EXPECT_NE(v.out.find("strata localize"), std::string::npos) << v.out;
+}
+
+TEST_F(IngestCli, NoPosesAndNoNavigationIsADataError) {
+  const std::string log = (dir_ / "no-nav.slog").string();
+  {
+    strata::proto::LogHeader h;
+    h.mutable_site()->mutable_origin()->set_lat_deg(40.7);
+    auto w = strata::ingest::LogWriter::Open(log, h);
+    ASSERT_TRUE(w.ok());
+    strata::proto::LogRecord rec;
+    rec.set_t(1.7e9);
+    rec.mutable_annotation()->set_text("nothing to navigate with");
+    ASSERT_TRUE((*w)->Write(rec).ok());
+    ASSERT_TRUE((*w)->Close().ok());
+  }
+  const auto r = Strata("ingest " + log + " --store " + (dir_ / "store-d").string());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find("--poses"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no IMU records"), std::string::npos) << r.out;
 }
 
 /// The leaves of a store's latest version, as records.

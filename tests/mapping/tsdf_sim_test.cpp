@@ -1,4 +1,4 @@
-// The TSDF on simulated surveys with true poses: surface accuracy against the true
+// The TSDF on simulated surveys with true (and localized) poses: surface accuracy against the true
 // terrain, and a dig that shows its full depth after one survey over it.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/scan_prep.h"
 #include "strata/mapping/heightmap.h"
@@ -52,37 +53,44 @@ TEST(TsdfSim, SmallSurveySurfaceMatchesTheTruth) {
   sim::SimConfig c;
   ASSERT_TRUE(sim::ScenarioConfig("small", c));
   ASSERT_TRUE(sim::Simulate(c, Dir("small").string()).ok());
-  auto traj = ingest::PoseTrajectory::ReadTum((Dir("small") / "truth/trajectory.tum").string());
+  auto truth = ingest::PoseTrajectory::ReadTum((Dir("small") / "truth/trajectory.tum").string());
   auto terrain = sim::ReadTerrainLocal((Dir("small") / "truth/terrain_local.tif").string());
-  ASSERT_TRUE(traj.ok() && terrain.ok());
-  TsdfVolume volume;
-  IntegrateLog(Dir("small") / "survey.slog", *traj, volume);
-  const Heightmap h = ExtractTopSurface(volume, 3.0f);
-  std::vector<double> flat_err, all_err;
-  for (int j = 0; j < h.ny; ++j) {
-    for (int i = 0; i < h.nx; ++i) {
-      const float z = h.at(i, j);
-      if (std::isnan(z)) continue;
-      const double e = z - terrain->Height(h.x(i), h.y(j));
-      all_err.push_back(std::fabs(e));
-      const auto n = terrain->Normal(h.x(i), h.y(j));
-      if (n.z() > std::cos(10 * M_PI / 180) && h.weight[static_cast<size_t>(j) * h.nx + i] >= 10) {
-        flat_err.push_back(e);
+  ASSERT_TRUE(truth.ok() && terrain.ok());
+  // With the true poses, and with the poses strata localize makes of the log.
+  auto localized = ingest::LocalizeLog((Dir("small") / "survey.slog").string());
+  ASSERT_TRUE(localized.ok()) << localized.error().message;
+  for (const auto& [name, traj] :
+       {std::pair{"true poses", *truth}, std::pair{"localized", localized->Trajectory()}}) {
+    TsdfVolume volume;
+    IntegrateLog(Dir("small") / "survey.slog", traj, volume);
+    const Heightmap h = ExtractTopSurface(volume, 3.0f);
+    std::vector<double> flat_err, all_err;
+    for (int j = 0; j < h.ny; ++j) {
+      for (int i = 0; i < h.nx; ++i) {
+        const float z = h.at(i, j);
+        if (std::isnan(z)) continue;
+        const double e = z - terrain->Height(h.x(i), h.y(j));
+        all_err.push_back(std::fabs(e));
+        const auto n = terrain->Normal(h.x(i), h.y(j));
+        if (n.z() > std::cos(10 * M_PI / 180) &&
+            h.weight[static_cast<size_t>(j) * h.nx + i] >= 10) {
+          flat_err.push_back(e);
+        }
       }
     }
+    ASSERT_GT(flat_err.size(), 3000u) << name;  // flat cells seen 10+ times in one survey
+    double s2 = 0;
+    for (double e : flat_err) s2 += e * e;
+    const double rms = std::sqrt(s2 / flat_err.size());
+    std::sort(all_err.begin(), all_err.end());
+    const double p95 = all_err[all_err.size() * 95 / 100];
+    std::printf("small, %s: %zu cells, flat well-observed RMS %.4f m, all-cells p95 %.4f m\n", name,
+                all_err.size(), rms, p95);
+    // Half the per-sounding sigma at ~10 m (0.02 m + 0.2 % of range = 0.04 m).
+    EXPECT_LT(rms, 0.02) << name;
+    // IHO S-44 Exclusive Order at the pit's 12 m: sqrt(0.15^2 + (0.0075 * 12)^2) = 0.175 m.
+    EXPECT_LT(p95, 0.175) << name;
   }
-  ASSERT_GT(flat_err.size(), 3000u);  // flat cells seen 10+ times in one small survey
-  double s2 = 0;
-  for (double e : flat_err) s2 += e * e;
-  const double rms = std::sqrt(s2 / flat_err.size());
-  std::sort(all_err.begin(), all_err.end());
-  const double p95 = all_err[all_err.size() * 95 / 100];
-  std::printf("small: %zu cells, flat well-observed RMS %.4f m, all-cells p95 %.4f m\n",
-              all_err.size(), rms, p95);
-  // Half the per-sounding sigma at ~10 m (0.02 m + 0.2 % of range = 0.04 m).
-  EXPECT_LT(rms, 0.02);
-  // IHO S-44 Exclusive Order at the pit's 12 m: sqrt(0.15^2 + (0.0075 * 12)^2) = 0.175 m.
-  EXPECT_LT(p95, 0.175);
   fs::remove_all(Dir("small"));
 }
 

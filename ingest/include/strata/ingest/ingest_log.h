@@ -21,7 +21,7 @@ namespace strata::ingest {
 struct IngestOptions {
   std::string log_path;
   std::string store_dir;       ///< created from the log header's site if missing
-  std::string poses_path;      ///< TUM T_map_body; empty = the log's own pose records
+  std::string poses_path;      ///< TUM T_map_body; empty = the log's pose records, else localize
   double version_every_s = 0;  ///< 0 = one version per log
   size_t batch_pings = 600;    ///< scans per TSDF integration call
   float weight = 1.0f;         ///< per-sensor weight factor of this log's sonar
@@ -32,6 +32,7 @@ struct IngestOptions {
 struct IngestSummary {
   bool already_ingested = false;
   bool resumed = false;           ///< an interrupted ingest of this log was completed
+  bool localized = false;         ///< poses from LocalizeLog (no --poses, no pose records)
   std::vector<int64_t> versions;  ///< committed now (or found, if already ingested)
   std::string log_sha256;
   uint64_t scans = 0;

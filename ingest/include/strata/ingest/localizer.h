@@ -69,6 +69,7 @@ struct LocalizerOptions {
   // Smoother and output.
   bool smooth = true;
   double node_interval_s = 0.1;  ///< smoother node spacing when no update arrives
+  bool skip_corrupt = false;     ///< resynchronize past corrupt records (LogReader)
 };
 
 /// Per-sensor statistics of one run.
