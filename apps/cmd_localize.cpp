@@ -12,12 +12,24 @@ namespace {
 
 struct LocalizeArgs {
   std::string log, out, report, fixes, at = "20";
+  std::vector<std::string> gate_for;  // SOURCE=P
   bool no_smooth = false;
   ingest::LocalizerOptions o;
 };
 
 void RunLocalize(LocalizeArgs& a) {
   a.o.smooth = !a.no_smooth;
+  for (const std::string& g : a.gate_for) {
+    const auto eq = g.find('=');
+    double p = 0;
+    try {
+      if (eq != std::string::npos) p = std::stod(g.substr(eq + 1));
+    } catch (...) {
+    }
+    if (eq == std::string::npos || eq == 0 || !(p > 0.5 && p < 1))
+      throw CLI::ValidationError("--gate-for", "expected SOURCE=P with 0.5 < P < 1, got " + g);
+    a.o.gate_probability_by_source[g.substr(0, eq)] = p;
+  }
   ingest::LocalizationResult r;
   {
     Progress progress("localizing " + a.log, 100, "%");
@@ -110,10 +122,14 @@ void RegisterLocalizeCommand(CLI::App& app) {
                 "kg/m^3 for pressure depth (default: the log header's, else 1000)");
   c->add_option("--atmosphere-pa", a->o.atmosphere_pa, "air pressure at the surface")
       ->capture_default_str();
-  c->add_option("--gravity", a->o.gravity_mps2,
-                "m/s^2 (default: WGS84 normal gravity at the site latitude)");
+  c->add_option(
+      "--gravity", a->o.gravity_mps2,
+      "m/s^2 (default: the log header's, else WGS84 normal gravity at the site latitude)");
   c->add_option("--gate", a->o.gate_probability, "chi-square gate probability of every update")
       ->capture_default_str();
+  c->add_option("--gate-for", a->gate_for,
+                "per-sensor gate probability, SOURCE=P (e.g. usbl=0.999); repeatable")
+      ->delimiter(',');
   c->callback([a] { RunLocalize(*a); });
 }
 

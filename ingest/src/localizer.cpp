@@ -2,6 +2,7 @@
 
 #include <GeographicLib/NormalGravity.hpp>
 #include <algorithm>
+#include <array>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <charconv>
 #include <chrono>
@@ -400,7 +401,8 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
   rep.gravity_mps2 =
       o.gravity_mps2 > 0
           ? o.gravity_mps2
-          : GeographicLib::NormalGravity::WGS84().SurfaceGravity(h.site().origin().lat_deg());
+          : meta("gravity_mps2",
+                 GeographicLib::NormalGravity::WGS84().SurfaceGravity(h.site().origin().lat_deg()));
   rep.water_density_kgpm3 =
       o.water_density_kgpm3 > 0 ? o.water_density_kgpm3 : meta("water_density_kgpm3", 1000);
   rep.declination_rad =
@@ -547,6 +549,11 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
   for (const Event& e : ev)
     if (e.kind == Kind::kGnss && e.flag && !heading_source.count(e.source))
       heading_source[e.source] = source_index(names[e.source] + ".heading");
+  // Magnetometer heading updates likewise, as "<imu source>.mag".
+  std::map<int, int> mag_source;
+  for (const Event& e : ev)
+    if (e.kind == Kind::kImu && e.flag && !mag_source.count(e.source))
+      mag_source[e.source] = source_index(names[e.source] + ".mag");
   std::vector<Stats> stats(names.size());
   for (const Event& e : ev) ++stats[e.source].rep.records;
   const auto first_imu =
@@ -615,8 +622,16 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
   if (nf > 0) f.x.ba = (f_mean.norm() - g) * f_mean.normalized();
 
   const double p_chi = std::clamp(o.gate_probability, 0.5, 0.999999);
-  double gate[4];
-  for (int k = 1; k <= 3; ++k) gate[k] = boost::math::quantile(boost::math::chi_squared(k), p_chi);
+  // Gate thresholds per source and measurement dimension: the chi-square quantile.
+  std::vector<std::array<double, 4>> gate(names.size());
+  for (size_t src = 0; src < names.size(); ++src) {
+    double p = p_chi;
+    if (auto it = o.gate_probability_by_source.find(names[src]);
+        it != o.gate_probability_by_source.end())
+      p = std::clamp(it->second, 0.5, 0.999999);
+    for (int k = 1; k <= 3; ++k)
+      gate[src][k] = boost::math::quantile(boost::math::chi_squared(k), p);
+  }
 
   // 4. Forward filter.
   std::vector<Node> nodes;
@@ -657,7 +672,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
     new_node();
     constexpr int M = decltype(r)::RowsAtCompileTime;
     Stats& st = stats[source];
-    double thr = gate[M];
+    double thr = gate[source][M];
     if (st.consecutive_rejects >= 10) thr = INFINITY;  // re-acquire after a long refusal
     const double nis = f.Update<M>(r, H, R, thr);
     st.Add(t, r, nis);
@@ -739,7 +754,9 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           Eigen::Matrix<double, 1, 15> H = Eigen::Matrix<double, 1, 15>::Zero();
           H.block<1, 3>(0, kTh) = YawJacobianLocal(Rnb);
           Eigen::Matrix<double, 1, 1> R(o.mag_sigma_rad * o.mag_sigma_rad);
-          apply(res, H, R, e.source, e.t);
+          const int ms = mag_source[e.source];
+          ++stats[ms].rep.records;
+          apply(res, H, R, ms, e.t);
         }
       }
       if (imu_dt_nominal == 0 && e.t > t_imu0) imu_dt_nominal = e.t - t_imu0;

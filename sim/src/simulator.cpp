@@ -144,6 +144,7 @@ proto::LogHeader MakeHeader(const SimConfig& c, const Site& site, const Mounts& 
   // What a vehicle's navigation set-up knows about its site.
   (*h.mutable_metadata())["magnetic_declination_deg"] = "-1.5";  // = SiteMagneticFieldNed
   (*h.mutable_metadata())["water_density_kgpm3"] = FormatDouble(c.water.density_kgpm3);
+  (*h.mutable_metadata())["gravity_mps2"] = FormatDouble(c.water.gravity_mps2);
   return h;
 }
 

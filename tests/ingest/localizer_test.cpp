@@ -321,7 +321,7 @@ TEST_F(HrovMission, FusedTrajectoryIsThreeTimesBetterThanRawUsbl) {
   EXPECT_LT(e.rms_m, raw / 3) << "raw USBL RMS " << raw;
   EXPECT_LT(e.depth_rms_m, 0.05);
   // Every aid took part, and the gate refused some (the simulator injects outliers).
-  for (const char* s : {"usbl", "dvl", "pressure", "imu"}) {
+  for (const char* s : {"usbl", "dvl", "pressure", "imu.mag"}) {
     EXPECT_GT(r->report.sensors.at(s).accepted, 10u) << s;
   }
   EXPECT_GT(r->report.sensors.at("usbl").rejected, 0u);
@@ -329,7 +329,21 @@ TEST_F(HrovMission, FusedTrajectoryIsThreeTimesBetterThanRawUsbl) {
   // The hard iron the simulator applies, (0.6, -0.48, 0.64) normalized x 5 uT, in x and y.
   EXPECT_NEAR(r->report.hard_iron_ut.x(), 3.0, 0.3);
   EXPECT_NEAR(r->report.hard_iron_ut.y(), -2.4, 0.3);
-  // Consistency: the filter's NIS near its dof for the position aid.
+  // Consistency: the position error against the reported covariance (NEES, expected 3).
+  double nees = 0;
+  int n = 0;
+  for (size_t i = 0; i < truth.size(); i += 10) {
+    PoseWithCov p;
+    if (!r->At(truth.times()[i], p)) continue;
+    const Vector3d e = p.pose.p_map - truth.poses()[i].p_map;
+    nees += e.dot(p.cov.topLeftCorner<3, 3>().ldlt().solve(e));
+    ++n;
+  }
+  nees /= n;
+  RecordProperty("position_nees", std::to_string(nees));
+  EXPECT_GT(nees, 1.0);
+  EXPECT_LT(nees, 9.0);
+  // And the filter's NIS near its dof for the position aid.
   const SensorReport& u = r->report.sensors.at("usbl");
   EXPECT_GT(u.nis_mean, 0.5 * u.dof);
   EXPECT_LT(u.nis_mean, 2.0 * u.dof);

@@ -44,7 +44,7 @@ namespace strata::ingest {
 /// Filter settings. Units in names; sigmas are 1-sigma. Zero / NaN mean "from the log".
 struct LocalizerOptions {
   // Environment.
-  double gravity_mps2 = 0;         ///< 0 = WGS84 normal gravity at the site origin
+  double gravity_mps2 = 0;  ///< 0 = header metadata "gravity_mps2", else WGS84 normal gravity
   double water_density_kgpm3 = 0;  ///< 0 = header metadata "water_density_kgpm3", else 1000
   double atmosphere_pa = 101325;   ///< air pressure at the water surface
   double declination_deg = NAN;    ///< NaN = header metadata "magnetic_declination_deg"
@@ -66,6 +66,7 @@ struct LocalizerOptions {
   double zupt_sigma_mps = 0.05;  ///< zero-velocity updates during alignment
   // Chi-square gate probability per update (dof from the measurement).
   double gate_probability = 0.99;
+  std::map<std::string, double> gate_probability_by_source;  ///< overrides, by record source
   // Smoother and output.
   bool smooth = true;
   double node_interval_s = 0.1;  ///< smoother node spacing when no update arrives
