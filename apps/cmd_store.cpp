@@ -135,8 +135,17 @@ void RegisterStoreCommands(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   ingest->add_option("--weight", o->weight, "weight factor of this log's sonar")
       ->check(CLI::PositiveNumber);
+  auto model = std::make_shared<std::string>("ray");
+  ingest
+      ->add_option("--sensor-model", *model,
+                   "ray: one ray per beam; beam: the beam's cone (its width from the ping)")
+      ->check(CLI::IsMember({"ray", "beam"}))
+      ->capture_default_str();
   ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
-  ingest->callback([o] { RunIngest(*o); });
+  ingest->callback([o, model] {
+    o->beam_model = *model == "beam";
+    RunIngest(*o);
+  });
 
   struct VersionsOptions {
     std::string store;

@@ -121,6 +121,26 @@ int main(int argc, char** argv) {
     std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", name, t, points / t,
                 static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n);
   }
+  {
+    // Beam model (cone of the ping's beam width), carve band on.
+    mapping::TsdfVolume volume;
+    uint64_t rays = 0;
+    t0 = std::chrono::steady_clock::now();
+    for (size_t i = 0; i < scans.size(); i += kBatch) {
+      std::vector<mapping::ScanView> views;
+      for (size_t k = i; k < std::min(scans.size(), i + kBatch); ++k) {
+        mapping::ScanView v{scans[k].origin_map, &scans[k].points_map, 1.0f};
+        v.beam_width_rad = scans[k].beam_width_rad;
+        views.push_back(v);
+      }
+      rays += volume.IntegrateRays(views).rays;
+    }
+    const double t = Seconds(t0);
+    const auto n = volume.ActiveVoxels();
+    std::printf("%-34s %10.2f %12.0f %14llu %12.1f  (%.1f sub-rays per beam)\n",
+                "strata beam model, carve 3.0 m", t, points / t, static_cast<unsigned long long>(n),
+                double(volume.MemoryBytes()) / n, double(rays) / points);
+  }
   fs::remove_all(dir);
   return 0;
 }

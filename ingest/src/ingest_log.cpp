@@ -46,7 +46,7 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
                 {"w_max", t.w_max},
                 {"carve_band_m", t.carve_band_m},
                 {"carve_erosion", t.carve_erosion}}},
-              {"sensor_model", "ray"},
+              {"sensor_model", o.beam_model ? "beam" : "ray"},
               {"weight", o.weight},
               {"batch_pings", o.batch_pings},
               {"version_every_s", o.version_every_s},
@@ -154,7 +154,11 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   ScanPrepStats v_prep_start;
   auto integrate = [&] {
     std::vector<mapping::ScanView> views;
-    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, o.weight});
+    for (const auto& s : batch) {
+      mapping::ScanView v{s.origin_map, &s.points_map, o.weight};
+      if (o.beam_model) v.beam_width_rad = s.beam_width_rad;
+      views.push_back(v);
+    }
     const auto st = volume.IntegrateRays(views);
     out.tsdf.rays += st.rays;
     out.tsdf.surface_updates += st.surface_updates;

@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -182,32 +183,66 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   IntegrationStats stats;
 
   // Rays of the batch in scan order, each with its segment and the tile of its hit.
-  // Tiles are columns of kTile x kTile leaves, wider than any ray's band reaches, so a
-  // ray writes only into its own tile and the 8 around it.
-  const int tile_leaves = static_cast<int>(std::ceil((band + 2 * trunc) / (Leaf::DIM * vs))) + 1;
+  // Tiles are columns of kTile x kTile leaves, wider than any ray's band (and beam
+  // footprint) reaches, so a ray writes only into its own tile and the 8 around it.
   struct Ray {
     Eigen::Vector3d o, u;
     double range, s_carve, s_surface, s_end;
-    float w;
+    float w, half_width;  // half_width > 0: beam model
     int tx, ty;
   };
+  double max_radius = 0;
+  for (const ScanView& scan : scans) {
+    if (!scan.points_map || !(scan.beam_width_rad > 0)) continue;
+    const double t = std::tan(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+    for (const auto& pf : *scan.points_map) {
+      const double r = (pf.cast<double>() - scan.origin_map).norm();
+      if (std::isfinite(r)) max_radius = std::max(max_radius, r * t);
+    }
+  }
+  const int tile_leaves =
+      static_cast<int>(std::ceil((band + 2 * trunc + max_radius) / (Leaf::DIM * vs))) + 1;
   std::vector<Ray> rays;
+  const auto tile = [&](double x) {
+    return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
+  };
   for (const ScanView& scan : scans) {
     if (!scan.points_map) continue;
+    const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
     for (const auto& pf : *scan.points_map) {
       const Eigen::Vector3d p = pf.cast<double>();
       const double r = (p - scan.origin_map).norm();
       if (!p.allFinite() || !(r > vs)) continue;
-      const auto tile = [&](double x) {
-        return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
-      };
       rays.push_back({scan.origin_map, (p - scan.origin_map) / r, r,
                       std::max(0.0, r - trunc - band), std::max(0.0, r - trunc), r + trunc,
-                      scan.weight, tile(p.x()), tile(p.y())});
+                      scan.weight, half_width, tile(p.x()), tile(p.y())});
     }
   }
-  stats.rays = rays.size();
   if (rays.empty()) return stats;
+  // Beam model: sub-rays on a square lattice of one voxel spacing across the beam at the
+  // range, out to the -3 dB footprint radius r tan(half width), weighted by the Gaussian
+  // beam pattern; f(direction, weight) for each (the axis excluded).
+  const auto for_each_subray = [vs](const Ray& ray, auto&& f) {
+    if (!(ray.half_width > 0)) return;
+    const double r = ray.range, hw = ray.half_width;
+    const double radius = r * std::tan(hw);
+    const int k_max = static_cast<int>(radius / vs);
+    if (k_max < 1) return;
+    // Lattice axes: the map x axis projected across the beam (so that a downward beam's
+    // lattice lines up with the voxel columns), and the axis x it.
+    Eigen::Vector3d e1 = Eigen::Vector3d::UnitX() - ray.u.x() * ray.u;
+    e1 = e1.norm() > 0.1 ? e1.normalized() : ray.u.unitOrthogonal();
+    const Eigen::Vector3d e2 = ray.u.cross(e1);
+    const double k = -std::log(2.0) / (hw * hw) / (r * r);
+    for (int a = -k_max; a <= k_max; ++a) {
+      for (int b = -k_max; b <= k_max; ++b) {
+        const double rho2 = (a * a + b * b) * vs * vs;
+        if ((a == 0 && b == 0) || rho2 > radius * radius) continue;
+        const Eigen::Vector3d d = (ray.u + (a * vs / r) * e1 + (b * vs / r) * e2).normalized();
+        f(d, ray.w * static_cast<float>(std::exp(k * rho2)));  // tan^2(angle) = rho2 / r^2
+      }
+    }
+  };
 
   // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution),
   //    created serially (the only topology change).
@@ -216,13 +251,21 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     auto& out = needed.local();
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const Ray& ray = rays[i];
-      Traverse(
-          ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM,
-          [&](const openvdb::Coord& leaf) {
-            out.push_back(LeafKey(LeafCoordToOrigin(leaf)));
-            return true;
-          },
-          0.5 / Leaf::DIM);
+      // A beam's sub-rays share most of their leaves: dedupe them per beam first.
+      const size_t start = out.size();
+      const auto add = [&](const openvdb::Coord& leaf) {
+        const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
+        if (out.size() == start || out.back() != key) out.push_back(key);
+        return true;
+      };
+      Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+      if (ray.half_width > 0) {
+        for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
+          Traverse(ray.o, d, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+        });
+        std::sort(out.begin() + start, out.end());
+        out.erase(std::unique(out.begin() + start, out.end()), out.end());
+      }
     }
   });
   std::vector<uint64_t> leaf_keys;
@@ -261,7 +304,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
 
   const float w_max = config_.w_max, erosion = config_.carve_erosion;
   const float ftrunc = static_cast<float>(trunc);
-  std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0};
+  std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
   for (int color = 0; color < 9; ++color) {
@@ -275,7 +318,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
       auto& bbox = touched_bbox.local();
-      uint64_t n_surface = 0, n_carved = 0, n_removed = 0;
+      uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
         const Ray& ray = rays[order[k]];
         uint64_t last = ~0ull;
@@ -291,47 +334,59 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               },
               0.5 / Leaf::DIM);
         }
-        Traverse(ray.o, ray.u, mapped ? ray.s_carve : ray.s_surface, ray.s_end, vs,
-                 [&](const openvdb::Coord& ijk) {
-                   const double sdf = ray.range - (CenterOf(ijk) - ray.o).dot(ray.u);  // + in front
-                   if (sdf < -trunc) return false;
-                   Leaf* leaf = sdf_acc.probeLeaf(ijk);
-                   if (!leaf) return true;  // carve band over unmapped space
-                   Leaf* wleaf = w_acc.probeLeaf(ijk);
-                   const openvdb::Index off = Leaf::coordToOffset(ijk);
-                   const bool on = leaf->isValueOn(off);
-                   const float D = leaf->getValue(off), W = on ? wleaf->getValue(off) : 0.0f;
-                   if (sdf <= trunc) {
-                     // Weighted running average, weight capped (Curless & Levoy 1996).
-                     const float d = static_cast<float>(sdf), w_new = W + ray.w;
-                     leaf->setValueOn(off, W > 0 ? (W * D + ray.w * d) / w_new : d);
-                     wleaf->setValueOn(off, std::min(w_new, w_max));
-                     ++n_surface;
-                   } else if (on && W > 0 && D <= 0) {
-                     // Free space through a voxel held solid: erode it.
-                     const float w_left = W - erosion * ray.w;
-                     ++n_carved;
-                     if (w_left <= 0) {
-                       leaf->setValueOff(off, ftrunc);
-                       wleaf->setValueOff(off, 0.0f);
-                       ++n_removed;
-                     } else {
-                       wleaf->setValueOn(off, w_left);
-                     }
-                   } else {
-                     return true;
-                   }
-                   const uint64_t key = LeafKey(ijk);
-                   if (key != last) leaves.push_back(last = key);
-                   bbox.expand(ijk);
-                   return true;
-                 });
+        const auto march = [&](const Eigen::Vector3d& u, double s0, float w) {
+          // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
+          const double c0 = ray.range + ray.o.dot(u);
+          const Eigen::Vector3d uv = vs * u;
+          Traverse(ray.o, u, s0, ray.s_end, vs, [&](const openvdb::Coord& ijk) {
+            const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
+            if (sdf < -trunc) return false;
+            Leaf* leaf = sdf_acc.probeLeaf(ijk);
+            if (!leaf) return true;  // carve band over unmapped space
+            Leaf* wleaf = w_acc.probeLeaf(ijk);
+            const openvdb::Index off = Leaf::coordToOffset(ijk);
+            const bool on = leaf->isValueOn(off);
+            const float D = leaf->getValue(off), W = on ? wleaf->getValue(off) : 0.0f;
+            if (sdf <= trunc) {
+              // Weighted running average, weight capped (Curless & Levoy 1996).
+              const float d = static_cast<float>(sdf), w_new = W + w;
+              leaf->setValueOn(off, W > 0 ? (W * D + w * d) / w_new : d);
+              wleaf->setValueOn(off, std::min(w_new, w_max));
+              ++n_surface;
+            } else if (on && W > 0 && D <= 0) {
+              // Free space through a voxel held solid: erode it.
+              const float w_left = W - erosion * w;
+              ++n_carved;
+              if (w_left <= 0) {
+                leaf->setValueOff(off, ftrunc);
+                wleaf->setValueOff(off, 0.0f);
+                ++n_removed;
+              } else {
+                wleaf->setValueOn(off, w_left);
+              }
+            } else {
+              return true;
+            }
+            const uint64_t key = LeafKey(ijk);
+            if (key != last) leaves.push_back(last = key);
+            bbox.expand(ijk);
+            return true;
+          });
+        };
+        march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w);
+        ++n_rays;
+        for_each_subray(ray, [&](const Eigen::Vector3d& d, float w) {
+          march(d, ray.s_surface, w);
+          ++n_rays;
+        });
       }
       surface_updates += n_surface;
+      total_rays += n_rays;
       carved += n_carved;
       removed += n_removed;
     });
   }
+  stats.rays = total_rays;
   stats.surface_updates = surface_updates;
   stats.carved = carved;
   stats.removed = removed;

@@ -5,6 +5,7 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <set>
 
 #include "strata/mapping/heightmap.h"
 
@@ -41,6 +42,42 @@ TEST(Tsdf, PlaneSeenHeadOnGivesTheExactSignedDistance) {
   }
   float d = 0;
   EXPECT_FALSE(acc.probeValue(openvdb::Coord(0, 0, -5), d));  // behind the band
+}
+
+TEST(Tsdf, BeamOfWidthWOnAPlaneUpdatesItsFootprint) {
+  // One beam straight down from 20 m onto z = 0, 3 deg wide: its -3 dB footprint has
+  // radius 20 tan(1.5 deg) = 0.524 m, about 86 voxel columns of 0.1 m.
+  const std::vector<Eigen::Vector3f> pts = {Eigen::Vector3f(0.02f, 0.03f, 0.0f)};
+  const Eigen::Vector3d o(0.02, 0.03, 20.0);
+  const double width = 3 * M_PI / 180, radius = 20 * std::tan(width / 2);
+  auto columns = [&](double beam_width_rad, double* max_r, float* edge_w) {
+    TsdfVolume v;
+    ScanView s{o, &pts, 1.0f};
+    s.beam_width_rad = beam_width_rad;
+    v.IntegrateRays({s});
+    std::set<std::pair<int, int>> cols;
+    *max_r = 0;
+    *edge_w = 1;
+    for (auto it = v.weight()->cbeginValueOn(); it; ++it) {
+      const openvdb::Coord c = it.getCoord();
+      if (c.z() != 0) continue;  // the voxel layer at the surface
+      cols.insert({c.x(), c.y()});
+      const double r = std::hypot(c.x() * 0.1 - 0.02, c.y() * 0.1 - 0.03);
+      if (r > *max_r) *max_r = r, *edge_w = *it;
+      // Nearer the axis, more weight: the beam pattern.
+      EXPECT_LE(*it, 1.0f + 1e-6f);
+      EXPECT_GE(*it, 0.45f);
+    }
+    return cols.size();
+  };
+  double max_r = 0;
+  float edge_w = 0;
+  EXPECT_EQ(columns(0.0, &max_r, &edge_w), 1u);  // the ray model: one column
+  const size_t n = columns(width, &max_r, &edge_w);
+  const double expected = M_PI * radius * radius / (0.1 * 0.1);
+  EXPECT_NEAR(double(n), expected, 0.15 * expected) << n << " columns";
+  EXPECT_NEAR(max_r, radius, 0.1);
+  EXPECT_NEAR(edge_w, 0.5f, 0.1f);
 }
 
 TEST(Tsdf, StepSurfaceIsExtractedAtBothLevels) {

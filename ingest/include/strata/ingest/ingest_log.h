@@ -25,6 +25,7 @@ struct IngestOptions {
   double version_every_s = 0;  ///< 0 = one version per log
   size_t batch_pings = 600;    ///< scans per TSDF integration call
   float weight = 1.0f;         ///< per-sensor weight factor of this log's sonar
+  bool beam_model = false;     ///< cone of each ping's beam width instead of one ray per beam
   bool skip_corrupt = false;
   ScanPrepConfig prep;
 };

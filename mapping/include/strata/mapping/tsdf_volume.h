@@ -47,6 +47,8 @@ struct ScanView {
   Eigen::Vector3d origin_map;
   const std::vector<Eigen::Vector3f>* points_map = nullptr;
   float weight = 1.0f;  ///< per-sensor weight factor
+  /// Beam model: full -3 dB beam width, rad; 0 = ray model (one ray per point).
+  double beam_width_rad = 0;
 };
 
 /// The leaf nodes (8^3 voxels) an integration changed: their origins (sorted, unique)
@@ -59,7 +61,7 @@ struct ChangeSet {
 };
 
 struct IntegrationStats {
-  uint64_t rays = 0;
+  uint64_t rays = 0;             ///< rays marched (beam model: sub-rays included)
   uint64_t surface_updates = 0;  ///< voxel updates in the truncation band
   uint64_t carved = 0;           ///< solid voxels eroded by free space
   uint64_t removed = 0;          ///< of those, dropped (weight reached zero)
@@ -72,7 +74,12 @@ class TsdfVolume {
   /// @throw std::invalid_argument if `config` is invalid.
   explicit TsdfVolume(const TsdfConfig& config = {});
 
-  /// Ray model: every point of every scan is a ray from its scan's origin.
+  /// Every point of every scan is a ray from its scan's origin (ray model), or, for a
+  /// scan with a beam width, a cone (beam model): sub-rays at the measured range fill the
+  /// beam's -3 dB footprint at one voxel spacing, weighted by a Gaussian beam pattern
+  /// (1 on the axis, 1/2 at the footprint edge), so that a wide beam updates its real
+  /// footprint (the generalized sensor model of May et al. 2014). Free-space carving
+  /// runs along the beam axis only. Sub-rays are ordinary rays to the integrator below.
   IntegrationStats IntegrateRays(const std::vector<ScanView>& scans);
 
   /// The changes since the last call (then cleared).
