@@ -3,8 +3,10 @@
 #include <exception>
 
 #include "commands.h"
+#include "strata/huge_pages.h"
 
 int main(int argc, char** argv) {
+  strata::ReexecWithHugePageMalloc(argv);
   CLI::App app{"Strata: a versioned TSDF map server for submerged mines", "strata"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "strata 0.1.0");

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "strata/huge_pages.h"
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/scan_prep.h"
 #include "strata/mapping/tsdf_volume.h"
@@ -61,6 +62,7 @@ void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
 constexpr size_t kBatch = 600;  // pings per integration call (one minute of data)
 
 int main(int argc, char** argv) {
+  strata::ReexecWithHugePageMalloc(argv);
   const std::string scenario = argc > 1 ? argv[1] : "bejanca";
   const fs::path dir =
       fs::temp_directory_path() / ("strata-tsdf-bench-" + std::to_string(getpid()));

@@ -4,6 +4,7 @@
 #include <zlib.h>
 
 #include <cstring>
+#include <vector>
 
 namespace strata::mapping {
 namespace {
@@ -157,6 +158,46 @@ Result<std::string> UnpackRecord(const void* data, size_t size, float background
     }
   }
   return r;
+}
+
+Result<void> UnpackLeaf(const void* data, size_t size, float background_sdf, LeafData& out) {
+  // Decompressed: 76 bytes of origin and mask, then the active values byte-shuffled.
+  thread_local std::vector<unsigned char> packed(kLeafRecordBytes);
+  uLongf n = packed.size();
+  if (uncompress(packed.data(), &n, static_cast<const Bytef*>(data), size) != Z_OK || n < 76)
+    return MakeError(ErrorCode::kCorrupt, "stored leaf does not decompress");
+  const char* p = reinterpret_cast<const char*>(packed.data());
+  out.origin = openvdb::Coord(GetI32(p), GetI32(p + 4), GetI32(p + 8));
+  if ((out.origin.x() & 7) || (out.origin.y() & 7) || (out.origin.z() & 7))
+    return MakeError(ErrorCode::kCorrupt, "stored leaf origin is not a multiple of 8");
+  size_t active = 0;
+  for (int w = 0; w < 8; ++w) {
+    uint64_t word = 0;
+    for (int k = 0; k < 8; ++k) word |= uint64_t{packed[12 + 8 * w + k]} << (8 * k);
+    out.active[w] = word;
+    active += static_cast<size_t>(__builtin_popcountll(word));
+  }
+  if (n != 76 + active * 8)
+    return MakeError(ErrorCode::kCorrupt, "stored leaf has the wrong size for its mask");
+  // Unshuffle: byte b of value i is at 76 + b * count + i, count = 2 * active.
+  const size_t count = 2 * active;
+  const unsigned char* v = packed.data() + 76;
+  size_t at = 0;
+  for (int block = 0; block < 2; ++block) {
+    float* dst = block == 0 ? out.sdf : out.weight;
+    const float bg = block == 0 ? background_sdf : 0.0f;
+    for (int i = 0; i < 512; ++i) {
+      if ((out.active[i >> 6] >> (i & 63)) & 1u) {
+        const uint32_t bits = uint32_t{v[at]} | uint32_t{v[count + at]} << 8 |
+                              uint32_t{v[2 * count + at]} << 16 | uint32_t{v[3 * count + at]} << 24;
+        std::memcpy(dst + i, &bits, 4);
+        ++at;
+      } else {
+        dst[i] = bg;
+      }
+    }
+  }
+  return {};
 }
 
 }  // namespace strata::mapping

@@ -5,12 +5,15 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+
+#include <tbb/parallel_for.h>
 
 #include "strata/mapping/leaf_codec.h"
 #include "strata/mapping/signing.h"
@@ -171,9 +174,14 @@ class SqliteStore final : public Store {
     }
     if (auto r = InsertLeaves("deltas", v.id, records); !r) return fail(r.error().message);
     if (site_.checkpoint_every > 0 && v.id % site_.checkpoint_every == 0) {
-      if (auto r = InsertLeaves("checkpoints", v.id, EncodeLeaves(volume, volume.AllLeaves()));
-          !r) {
-        return fail(r.error().message);
+      // In chunks: a whole bejanca checkpoint as records would be ~700 MB at once.
+      const std::vector<openvdb::Coord> all = volume.AllLeaves();
+      for (size_t i = 0; i < all.size(); i += 8192) {
+        const std::vector<openvdb::Coord> chunk(
+            all.begin() + static_cast<std::ptrdiff_t>(i),
+            all.begin() + static_cast<std::ptrdiff_t>(std::min(all.size(), i + 8192)));
+        if (auto r = InsertLeaves("checkpoints", v.id, EncodeLeaves(volume, chunk)); !r)
+          return fail(r.error().message);
       }
     }
     if (sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
@@ -195,14 +203,18 @@ class SqliteStore final : public Store {
         start = sqlite3_column_int64(st.s, 0);
       }
     }
-    if (start > 0) {
-      if (auto r = ApplyRows("SELECT data FROM checkpoints WHERE version = ? ORDER BY x, y, z",
-                             start, out);
+    // Newest first: a leaf's newest record (a delta, else the checkpoint's) is its state
+    // at `version`; older records of it are skipped before they are decompressed.
+    // Decompression runs in parallel; leaves are set serially (a topology change).
+    std::vector<uint64_t> done;
+    for (int64_t v = version; v > start; --v) {
+      if (auto r = ApplyNewest("SELECT x, y, z, data FROM deltas WHERE version = ?", v, done, out);
           !r)
         return r;
     }
-    for (int64_t v = start + 1; v <= version; ++v) {
-      if (auto r = ApplyRows("SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z", v, out);
+    if (start > 0) {
+      if (auto r = ApplyNewest("SELECT x, y, z, data FROM checkpoints WHERE version = ?", start,
+                               done, out);
           !r)
         return r;
     }
@@ -231,9 +243,13 @@ class SqliteStore final : public Store {
     const std::string sql = std::string("INSERT INTO ") + table + " VALUES(?,?,?,?,?)";
     Stmt st(db_, sql.c_str());
     if (!st) return SqlError(db_, "prepare leaf insert");
-    for (const auto& r : records) {
-      const openvdb::Coord o = RecordOrigin(r);
-      const std::string z = PackRecord(r);
+    // Deflate is most of a commit's CPU: pack in parallel, insert in order.
+    std::vector<std::string> packed(records.size());
+    tbb::parallel_for(size_t{0}, records.size(),
+                      [&](size_t i) { packed[i] = PackRecord(records[i]); });
+    for (size_t i = 0; i < records.size(); ++i) {
+      const openvdb::Coord o = RecordOrigin(records[i]);
+      const std::string& z = packed[i];
       sqlite3_reset(st.s);
       sqlite3_bind_int64(st.s, 1, version);
       sqlite3_bind_int(st.s, 2, o.x());
@@ -264,9 +280,63 @@ class SqliteStore final : public Store {
     return {};
   }
 
-  Result<void> ApplyRows(const char* sql, int64_t version, TsdfVolume& out) const {
-    return ForEachRecord(sql, version,
-                         [&](std::string record) { return ApplyLeafRecord(record, out); });
+  /// Applies the rows of `version` whose leaf is not in `done` (sorted keys; they are
+  /// added), in batches: blobs copied into one buffer, decompressed in parallel, applied
+  /// in order.
+  Result<void> ApplyNewest(const char* sql, int64_t version, std::vector<uint64_t>& done,
+                           TsdfVolume& out) const {
+    Stmt st(db_, sql);
+    if (!st) return SqlError(db_, "prepare leaf query");
+    sqlite3_bind_int64(st.s, 1, version);
+    std::vector<char> buffer;
+    std::vector<std::pair<size_t, size_t>> blobs;  // offset, size in buffer
+    std::vector<LeafData> leaves;
+    std::vector<uint64_t> fresh;
+    auto flush = [&]() -> Result<void> {
+      leaves.resize(blobs.size());
+      std::vector<Error> errors(blobs.size());
+      std::vector<char> bad(blobs.size(), 0);
+      tbb::parallel_for(size_t{0}, blobs.size(), [&](size_t i) {
+        auto r =
+            UnpackLeaf(buffer.data() + blobs[i].first, blobs[i].second, Background(), leaves[i]);
+        if (!r) bad[i] = 1, errors[i] = r.error();
+      });
+      for (size_t i = 0; i < blobs.size(); ++i) {
+        if (bad[i])
+          return MakeError(ErrorCode::kCorrupt,
+                           "version " + std::to_string(version) + ": " + errors[i].message);
+        out.SetLeaf(leaves[i].origin, leaves[i].active, leaves[i].sdf, leaves[i].weight);
+      }
+      blobs.clear();
+      buffer.clear();
+      return {};
+    };
+    const auto part = [](int v) {
+      return static_cast<uint64_t>((int64_t{v} >> 3) + (int64_t{1} << 20)) & 0x1FFFFF;
+    };
+    int rc;
+    while ((rc = sqlite3_step(st.s)) == SQLITE_ROW) {
+      const uint64_t k = part(sqlite3_column_int(st.s, 0)) << 42 |
+                         part(sqlite3_column_int(st.s, 1)) << 21 |
+                         part(sqlite3_column_int(st.s, 2));
+      if (std::binary_search(done.begin(), done.end(), k)) continue;
+      fresh.push_back(k);
+      const auto* p = static_cast<const char*>(sqlite3_column_blob(st.s, 3));
+      const size_t n = static_cast<size_t>(sqlite3_column_bytes(st.s, 3));
+      blobs.emplace_back(buffer.size(), n);
+      buffer.insert(buffer.end(), p, p + n);
+      if (blobs.size() == 8192) {
+        if (auto r = flush(); !r) return r;
+      }
+    }
+    if (rc != SQLITE_DONE)
+      return SqlError(db_, "read leaves of version " + std::to_string(version));
+    if (auto r = flush(); !r) return r;
+    std::sort(fresh.begin(), fresh.end());
+    const size_t mid = done.size();
+    done.insert(done.end(), fresh.begin(), fresh.end());
+    std::inplace_merge(done.begin(), done.begin() + static_cast<std::ptrdiff_t>(mid), done.end());
+    return {};
   }
 
   Result<std::vector<VersionRecord>> Query(const char* sql, const std::string& arg) const {

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <stdexcept>
 
@@ -141,12 +142,12 @@ void TsdfVolume::SetLeaf(const openvdb::Coord& origin, const uint64_t active[8],
                          const float* weight) {
   Leaf* ls = sdf_->tree().touchLeaf(origin);
   Leaf* lw = weight_->tree().touchLeaf(origin);
-  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) {
-    const bool on = (active[i >> 6] >> (i & 63)) & 1u;
-    ls->setValueOnly(i, sdf[i]);
-    lw->setValueOnly(i, weight[i]);
-    ls->setActiveState(i, on);
-    lw->setActiveState(i, on);
+  // Whole buffers and mask words at once (the values of the canonical record).
+  std::memcpy(ls->buffer().data(), sdf, Leaf::SIZE * sizeof(float));
+  std::memcpy(lw->buffer().data(), weight, Leaf::SIZE * sizeof(float));
+  for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
+    ls->getValueMask().template getWord<uint64_t>(w) = active[w];
+    lw->getValueMask().template getWord<uint64_t>(w) = active[w];
   }
 }
 

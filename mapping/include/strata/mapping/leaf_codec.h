@@ -41,4 +41,14 @@ std::string PackRecord(const std::string& record);
 /// Errors: kCorrupt.
 Result<std::string> UnpackRecord(const void* data, size_t size, float background_sdf);
 
+/// A decoded leaf, ready for TsdfVolume::SetLeaf.
+struct LeafData {
+  openvdb::Coord origin;
+  uint64_t active[8];
+  float sdf[512], weight[512];
+};
+/// UnpackRecord straight into `out` (no intermediate record; what reconstruction uses).
+/// Errors: kCorrupt (does not decompress, wrong size, origin not a multiple of 8).
+Result<void> UnpackLeaf(const void* data, size_t size, float background_sdf, LeafData& out);
+
 }  // namespace strata::mapping

@@ -1,0 +1,33 @@
+/// @file huge_pages.h
+/// @brief Transparent huge pages for the malloc heap, for the processes that hold a TSDF.
+///
+/// A bejanca volume is ~770 MB in ~300,000 leaf buffers of 2 kB. With 4 kB pages, first
+/// touching them is ~200,000 page faults, which on this kind of virtual machine was a
+/// third of reconstructing a version (measured: 1.6-3.7 s without, 0.6-1.4 s with).
+/// Debian 12's kernel has THP in "madvise" mode, and glibc (2.35+) madvises its heap
+/// only when the tunable glibc.malloc.hugetlb=1 is set before the process starts. So a
+/// process that wants it re-executes itself once with the tunable added; an operator can
+/// set GLIBC_TUNABLES themselves (then nothing happens here), or STRATA_NO_HUGEPAGES=1
+/// to turn it off.
+#pragma once
+
+#include <unistd.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+namespace strata {
+
+/// Call first thing in main(). Returns only if no re-execution happened (or it failed).
+inline void ReexecWithHugePageMalloc(char** argv) {
+  if (std::getenv("STRATA_NO_HUGEPAGES")) return;
+  const char* current = std::getenv("GLIBC_TUNABLES");
+  if (current && std::strstr(current, "glibc.malloc.hugetlb")) return;  // set (or done)
+  std::string value = current && *current ? std::string(current) + ":" : std::string();
+  value += "glibc.malloc.hugetlb=1";
+  if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
+  execv("/proc/self/exe", argv);  // on failure: go on as we are
+}
+
+}  // namespace strata
