@@ -6,6 +6,7 @@ add_executable(strata
   cmd_simulate.cpp
   cmd_store.cpp
   cmd_eval.cpp
-  cmd_localize.cpp)
+  cmd_localize.cpp
+  cmd_export.cpp)
 target_link_libraries(strata PRIVATE strata::ingest strata::log strata::mapping strata::sim
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)

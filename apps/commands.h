@@ -33,6 +33,8 @@ inline void Unwrap(Result<void> r) {
 void RegisterLogCommands(CLI::App& app);
 /// `strata simulate`.
 void RegisterSimulateCommand(CLI::App& app);
+/// `strata export tiles`.
+void RegisterExportCommands(CLI::App& app);
 /// `strata localize`.
 void RegisterLocalizeCommand(CLI::App& app);
 /// `strata ingest`, `strata versions`, `strata verify`.

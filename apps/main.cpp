@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   strata::apps::RegisterStoreCommands(app);
   strata::apps::RegisterEvalCommands(app);
   strata::apps::RegisterLocalizeCommand(app);
+  strata::apps::RegisterExportCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

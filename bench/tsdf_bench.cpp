@@ -4,10 +4,12 @@
 //   strata:   TsdfVolume::IntegrateRays in batches of kBatch pings, with and without the
 //             change-over-time carving band.
 // Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
+//   TSDF_BENCH_NO_BEAM=1: skip the beam model (the slow one)
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "strata/huge_pages.h"
@@ -123,7 +125,7 @@ int main(int argc, char** argv) {
     std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", name, t, points / t,
                 static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n);
   }
-  {
+  if (!std::getenv("TSDF_BENCH_NO_BEAM")) {
     // Beam model (cone of the ping's beam width), carve band on.
     mapping::TsdfVolume volume;
     uint64_t rays = 0;

@@ -10,7 +10,10 @@ add_library(strata_mapping STATIC
   src/signing.cpp
   src/version.cpp
   src/sqlite_store.cpp
-  src/verify.cpp)
+  src/verify.cpp
+  src/tiles.cpp
+  src/dem_tile.cpp
+  src/dem_pyramid.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping

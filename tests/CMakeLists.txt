@@ -34,3 +34,5 @@ strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test
   LIBS strata::ingest nlohmann_json::nlohmann_json)
 target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)
+strata_test(products_test SOURCES mapping/tiles_test.cpp mapping/dem_tile_test.cpp
+  mapping/dem_pyramid_test.cpp LIBS strata::mapping GDAL::GDAL)

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -139,6 +140,42 @@ TEST_F(IngestCli, WithoutPosesTheLogIsLocalized) {
   EXPECT_NE(r.out.find("localized"), std::string::npos) << r.out;
   const auto v = Strata("versions --json --store " + store);
   EXPECT_NE(v.out.find("strata localize"), std::string::npos) << v.out;
+}
+
+TEST_F(IngestCli, ExportTilesWritesAPyramid) {
+  const std::string store = (dir_ / "store-e").string();
+  ASSERT_EQ(Strata("ingest " + Log() + " --store " + store + " --poses " + Poses()).exit_code, 0);
+  for (const char* format : {"png", "tif", "f32"}) {
+    const fs::path out = dir_ / (std::string("tiles-") + format);
+    const auto r =
+        Strata("export tiles --store " + store + " --format " + format + " --out " + out.string());
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    std::set<int> zooms;
+    int files = 0;
+    for (const auto& e : fs::recursive_directory_iterator(out)) {
+      if (!e.is_regular_file()) continue;
+      ++files;
+      zooms.insert(std::stoi(e.path().parent_path().parent_path().filename().string()));
+      std::ifstream f(e.path(), std::ios::binary);
+      std::string head(8, '\0');
+      f.read(head.data(), 8);
+      if (std::string(format) == "png") {
+        EXPECT_EQ(head.substr(1, 3), "PNG") << e.path();
+      } else if (std::string(format) == "tif") {
+        EXPECT_EQ(head.substr(0, 2), "II") << e.path();
+      } else {
+        EXPECT_EQ(fs::file_size(e.path()), 256u * 256u * 4u) << e.path();
+      }
+    }
+    EXPECT_GT(files, 4) << format;
+    // Native zoom 21 at 40.7 N for 0.10 m voxels, down to the one-tile zoom.
+    ASSERT_FALSE(zooms.empty());
+    EXPECT_EQ(*zooms.rbegin(), 21) << format;
+    EXPECT_GE(zooms.size(), 3u) << format;
+  }
+  const auto bad =
+      Strata("export tiles --store " + store + " --format jpg --out " + (dir_ / "x").string());
+  EXPECT_EQ(bad.exit_code, 2);
 }
 
 TEST_F(IngestCli, NoPosesAndNoNavigationIsADataError) {

@@ -1,0 +1,110 @@
+// strata export tiles
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+#include "commands.h"
+#include "progress.h"
+#include "strata/mapping/dem_pyramid.h"
+#include "strata/mapping/store.h"
+
+namespace strata::apps {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ExportTilesOptions {
+  std::string store_dir, out, layer = "dem", format = "png", encoding = "terrarium";
+  int64_t version = 0;  // 0 = latest
+  int tile_px = 256;
+};
+
+/// The site's tiling: the map-frame extent of the volume's active voxels.
+mapping::SiteTiling TilingOf(const mapping::TsdfVolume& volume, const mapping::SiteFrame& frame,
+                             int tile_px) {
+  const openvdb::CoordBBox b = volume.sdf()->evalActiveVoxelBoundingBox();
+  const double vs = volume.config().voxel_m;
+  return mapping::MakeSiteTiling(frame, (b.min().x() - 0.5) * vs, (b.min().y() - 0.5) * vs,
+                                 (b.max().x() + 0.5) * vs, (b.max().y() + 0.5) * vs, vs, tile_px);
+}
+
+void RunExportTiles(const ExportTilesOptions& o) {
+  auto store = Unwrap(mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kRead));
+  const auto versions = Unwrap(store->Versions());
+  if (versions.empty()) throw DataError(o.store_dir + ": the store has no versions yet");
+  const int64_t v = o.version > 0 ? o.version : versions.back().id;
+  mapping::TsdfVolume volume(store->site().tsdf);
+  Unwrap(store->Reconstruct(v, volume));
+  if (volume.ActiveVoxels() == 0) throw DataError("version " + std::to_string(v) + " is empty");
+  const auto& s = store->site();
+  const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
+  const mapping::SiteTiling tiling = TilingOf(volume, frame, o.tile_px);
+  mapping::DemConfig config;
+  config.tile_px = o.tile_px;
+  const auto tiles = mapping::BuildDemPyramid(volume, frame, tiling, config);
+  const mapping::DemEncoding enc =
+      o.encoding == "mapbox" ? mapping::DemEncoding::kMapbox : mapping::DemEncoding::kTerrarium;
+  uint64_t bytes = 0;
+  {
+    Progress progress("writing tiles", tiles.size(), "tiles");
+    uint64_t done = 0;
+    for (const auto& [id, tile] : tiles) {
+      const fs::path dir = fs::path(o.out) / std::to_string(id.z) / std::to_string(id.x);
+      std::error_code ec;
+      fs::create_directories(dir, ec);
+      if (ec) throw DataError("cannot create " + dir.string() + ": " + ec.message());
+      std::string data;
+      if (o.format == "png") {
+        data = Unwrap(mapping::EncodeDemPng(tile, enc));
+      } else if (o.format == "tif") {
+        data = Unwrap(mapping::EncodeDemGeoTiff(tile));
+      } else {
+        data = mapping::EncodeDemF32(tile);
+      }
+      const fs::path file = dir / (std::to_string(id.y) + "." + o.format);
+      std::ofstream f(file, std::ios::binary);
+      f.write(data.data(), static_cast<std::streamsize>(data.size()));
+      if (!f) throw DataError("cannot write " + file.string());
+      bytes += data.size();
+      progress.Update(++done);
+    }
+  }
+  std::printf("version %lld: %zu %s tiles (%s), zooms %d-%d, %.1f MB -> %s\n",
+              static_cast<long long>(v), tiles.size(), o.format.c_str(),
+              o.format == "png" ? o.encoding.c_str() : "float32", tiling.min_zoom,
+              tiling.native_zoom, bytes / 1e6, o.out.c_str());
+}
+
+}  // namespace
+
+void RegisterExportCommands(CLI::App& app) {
+  auto* exp = app.add_subcommand("export", "Write map products of a version to files");
+  exp->require_subcommand(1);
+  auto o = std::make_shared<ExportTilesOptions>();
+  auto* tiles = exp->add_subcommand(
+      "tiles",
+      "The DEM tile pyramid as z/x/y files (WebMercatorQuad, XYZ), for static hosting.\n"
+      "png: RGB elevation (terrarium or mapbox encoding; unobserved cells filled from\n"
+      "their neighbours); tif: float32 GeoTIFF in EPSG:3857 with elevation, count and\n"
+      "uncertainty bands (nodata -9999); f32: raw little-endian float32 (NaN = nodata).");
+  tiles->add_option("--store", o->store_dir, "store directory")->required();
+  tiles->add_option("--out", o->out, "output directory (z/x/y.EXT below it)")->required();
+  tiles->add_option("--layer", o->layer, "layer")
+      ->check(CLI::IsMember({"dem"}))
+      ->capture_default_str();
+  tiles->add_option("--format", o->format, "png | tif | f32")
+      ->check(CLI::IsMember({"png", "tif", "f32"}))
+      ->capture_default_str();
+  tiles->add_option("--encoding", o->encoding, "PNG elevation encoding: terrarium | mapbox")
+      ->check(CLI::IsMember({"terrarium", "mapbox"}))
+      ->capture_default_str();
+  tiles->add_option("--version", o->version, "version id (default: the latest)")
+      ->check(CLI::PositiveNumber);
+  tiles->add_option("--tile-size", o->tile_px, "cells per tile side")
+      ->check(CLI::IsMember({256, 512}))
+      ->capture_default_str();
+  tiles->callback([o] { RunExportTiles(*o); });
+}
+
+}  // namespace strata::apps

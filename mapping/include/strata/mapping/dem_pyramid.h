@@ -1,0 +1,55 @@
+/// @file dem_pyramid.h
+/// @brief The DEM tile pyramid of a site (DESIGN.md section 7): native-zoom tiles sampled
+/// from the TSDF's top surface, lower zooms built from the zoom above (2 x 2 children
+/// into one parent), down to the zoom where the site fits one tile.
+#pragma once
+
+#include <Eigen/Core>
+#include <map>
+#include <vector>
+
+#include "strata/mapping/dem_tile.h"
+#include "strata/mapping/heightmap.h"
+#include "strata/mapping/site_frame.h"
+#include "strata/mapping/tiles.h"
+#include "strata/mapping/tsdf_volume.h"
+
+namespace strata::mapping {
+
+struct DemConfig {
+  int tile_px = 256;
+  float min_weight = 3.0f;  ///< TSDF voxels below this weight are not surface (outliers)
+  /// A priori vertical sigma of one sounding, m: the uncertainty band is this over the
+  /// square root of the observation count (the TSDF keeps no per-voxel variance).
+  double sounding_sigma_m = 0.05;
+};
+
+/// Where a site's tiles are: its bounds in EPSG:3857 and its zoom range.
+struct SiteTiling {
+  MercatorRect bounds;
+  int native_zoom = 0;  ///< cells no larger than the voxel on the ground
+  int min_zoom = 0;     ///< the site fits one tile
+  int tile_px = 256;
+  TileRange RangeAt(int z) const { return RangeOf(bounds, z); }
+};
+
+/// The tiling of a site whose map-frame (ENU) extent is [x0, x1] x [y0, y1] metres.
+SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, double x1_m,
+                          double y1_m, double voxel_m, int tile_px = 256);
+
+/// Samples a native-zoom tile from a heightmap: each pixel centre is taken to the map
+/// frame and interpolated bilinearly between the four surrounding cells that are
+/// observed (nearest observed one if fewer; unobserved if none within one cell).
+DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
+                   const DemConfig& config = {});
+
+/// A parent tile from its four children (nullptr = absent): each parent cell is the mean
+/// of the observed cells of its 2 x 2 children cells; counts add; sigma is that of the
+/// mean.
+DemTile Downsample(const TileId& parent, const DemTile* const children[4], int tile_px);
+
+/// Every tile of the site's pyramid that has at least one observed cell.
+std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,
+                                          const SiteTiling& tiling, const DemConfig& config = {});
+
+}  // namespace strata::mapping

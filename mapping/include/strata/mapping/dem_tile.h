@@ -1,0 +1,63 @@
+/// @file dem_tile.h
+/// @brief DEM tiles (DESIGN.md section 7): the cells of one WebMercatorQuad tile and their
+/// encodings (Terrarium PNG, Mapbox Terrain-RGB PNG, float32 GeoTIFF, raw float32).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "strata/mapping/tiles.h"
+#include "strata/result.h"
+
+namespace strata::mapping {
+
+/// One DEM tile: size x size cells, row-major from the north-west corner (row 0 is the
+/// northern edge, as in the XYZ scheme), cell centres at the pixel centres of the tile.
+struct DemTile {
+  TileId id;
+  int size = 256;
+  std::vector<float> z_m;      ///< elevation above the site datum, m; NaN = unobserved
+  std::vector<float> count;    ///< observation count (TSDF weight at the surface); 0 = none
+  std::vector<float> sigma_m;  ///< vertical uncertainty (1 sigma), m; NaN = unobserved
+  /// A tile of `size` with every cell unobserved (z and sigma NaN, count 0).
+  /// @throw std::invalid_argument if size <= 0.
+  static DemTile Empty(TileId id, int size = 256);
+  /// Whether any elevation is not NaN.
+  bool AnyObserved() const;
+};
+
+enum class DemEncoding { kTerrarium, kMapbox };
+
+/// Terrarium (Mapzen / AWS terrain tiles): h = (R * 256 + G + B / 256) - 32768; encoded
+/// with rounding to the nearest 1/256 m; heights clamped to the representable range
+/// [-32768, 32767.99609375]; NaN is encoded as 0 m.
+void TerrariumEncode(double h_m, uint8_t rgb[3]);
+double TerrariumDecode(const uint8_t rgb[3]);
+/// Mapbox Terrain-RGB v1: h = -10000 + (R * 65536 + G * 256 + B) * 0.1; encoded with
+/// rounding to the nearest 0.1 m; clamped to [-10000, 1667721.5]; NaN is encoded as 0 m.
+void MapboxEncode(double h_m, uint8_t rgb[3]);
+double MapboxDecode(const uint8_t rgb[3]);
+
+/// Fills NaN cells of a size x size grid from their observed neighbours (nearest
+/// observed value, spreading outward), so that PNG encodings (no nodata) show no cliffs.
+/// Nearest is by 8-neighbour steps (Chebyshev distance), ties broken deterministically.
+/// All-NaN grids are left as they are. @throw std::invalid_argument if z is not size x size.
+void FillFromNeighbours(std::vector<float>& z, int size);
+
+/// RGB PNG (8 bit, no alpha) of the tile's elevation in `encoding`, unobserved cells
+/// filled from their neighbours (all-unobserved: height 0). Errors: kInvalidArgument (size
+/// <= 0 or z_m not size x size), kInternal (GDAL).
+Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding);
+/// GeoTIFF of the tile in EPSG:3857 with its geotransform: band 1 elevation, band 2 count,
+/// band 3 uncertainty, float32, deflate. NaN elevations and sigmas are written as -9999, the
+/// dataset's nodata value; the count band holds 0 where unobserved (a GeoTIFF has one nodata
+/// value for all bands, so GDAL reports -9999 as band 2's nodata too, and it never occurs
+/// there). Errors: kInvalidArgument (invalid tile id, size <= 0 or grids not size x size),
+/// kInternal (GDAL).
+Result<std::string> EncodeDemGeoTiff(const DemTile& tile);
+/// Raw little-endian float32 elevations, size * size values, NaN where unobserved.
+/// @throw std::invalid_argument if z_m is not size x size.
+std::string EncodeDemF32(const DemTile& tile);
+
+}  // namespace strata::mapping

@@ -1,0 +1,159 @@
+#include "strata/mapping/dem_pyramid.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace strata::mapping {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+Eigen::Vector2d MercatorToEnu(const SiteFrame& frame, double x, double y) {
+  double lon = 0, lat = 0;
+  MercatorToLonLat(x, y, lon, lat);
+  const Eigen::Vector3d p = frame.ToEnu({lat, lon, frame.origin().height_m});
+  return p.head<2>();
+}
+
+}  // namespace
+
+SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0, double y0, double x1, double y1,
+                          double voxel_m, int tile_px) {
+  SiteTiling t;
+  t.tile_px = tile_px;
+  t.bounds = {INFINITY, INFINITY, -INFINITY, -INFINITY};
+  for (double x : {x0, x1}) {
+    for (double y : {y0, y1}) {
+      const Geodetic g = frame.ToGeodetic({x, y, 0.0});
+      double mx = 0, my = 0;
+      LonLatToMercator(g.lon_deg, g.lat_deg, mx, my);
+      t.bounds.x0 = std::min(t.bounds.x0, mx);
+      t.bounds.y0 = std::min(t.bounds.y0, my);
+      t.bounds.x1 = std::max(t.bounds.x1, mx);
+      t.bounds.y1 = std::max(t.bounds.y1, my);
+    }
+  }
+  t.native_zoom = NativeZoom(frame.origin().lat_deg, voxel_m, tile_px);
+  t.min_zoom = OverviewZoom(t.bounds, t.native_zoom);
+  return t;
+}
+
+DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
+                   const DemConfig& config) {
+  const int n = config.tile_px;
+  DemTile tile = DemTile::Empty(id, n);
+  if (h.nx == 0) return tile;
+  // The map-frame position of the tile's corners; inside a tile (tens of metres) the
+  // mapping is affine to well under a millimetre, so pixel centres are interpolated.
+  const MercatorRect b = TileBounds(id);
+  const Eigen::Vector2d nw = MercatorToEnu(frame, b.x0, b.y1);
+  const Eigen::Vector2d ne = MercatorToEnu(frame, b.x1, b.y1);
+  const Eigen::Vector2d sw = MercatorToEnu(frame, b.x0, b.y0);
+  const Eigen::Vector2d se = MercatorToEnu(frame, b.x1, b.y0);
+  const double cell = h.cell_m;
+  auto cell_at = [&](int i, int j, float& z, float& w) {
+    if (i < 0 || j < 0 || i >= h.nx || j >= h.ny) return false;
+    const size_t k = static_cast<size_t>(j) * h.nx + i;
+    z = h.z_m[k];
+    w = h.weight[k];
+    return !std::isnan(z);
+  };
+  for (int r = 0; r < n; ++r) {
+    const double v = (r + 0.5) / n;
+    for (int c = 0; c < n; ++c) {
+      const double u = (c + 0.5) / n;
+      const Eigen::Vector2d p = (1 - v) * ((1 - u) * nw + u * ne) + v * ((1 - u) * sw + u * se);
+      // Fractional cell coordinates (cell centres at integers).
+      const double fi = p.x() / cell - h.i0, fj = p.y() / cell - h.j0;
+      const int i = static_cast<int>(std::floor(fi)), j = static_cast<int>(std::floor(fj));
+      const double a = fi - i, bb = fj - j;
+      double sz = 0, sw_ = 0, sc = 0;
+      const double wts[4] = {(1 - a) * (1 - bb), a * (1 - bb), (1 - a) * bb, a * bb};
+      const int di[4] = {0, 1, 0, 1}, dj[4] = {0, 0, 1, 1};
+      for (int k = 0; k < 4; ++k) {
+        float z = 0, w = 0;
+        if (wts[k] > 0 && cell_at(i + di[k], j + dj[k], z, w)) {
+          sz += wts[k] * z;
+          sc += wts[k] * w;
+          sw_ += wts[k];
+        }
+      }
+      if (!(sw_ > 1e-6)) continue;
+      const size_t k = static_cast<size_t>(r) * n + c;
+      tile.z_m[k] = static_cast<float>(sz / sw_);
+      tile.count[k] = static_cast<float>(sc / sw_);
+      tile.sigma_m[k] =
+          static_cast<float>(config.sounding_sigma_m / std::sqrt(std::max(1.0, sc / sw_)));
+    }
+  }
+  return tile;
+}
+
+DemTile Downsample(const TileId& parent, const DemTile* const children[4], int n) {
+  DemTile out = DemTile::Empty(parent, n);
+  const int half = n / 2;
+  for (int r = 0; r < n; ++r) {
+    for (int c = 0; c < n; ++c) {
+      const DemTile* ch = children[(r >= half ? 2 : 0) + (c >= half ? 1 : 0)];
+      if (!ch) continue;
+      const int r0 = 2 * (r % half), c0 = 2 * (c % half);
+      double sz = 0, ss = 0, sc = 0;
+      int m = 0;
+      for (int dr = 0; dr < 2; ++dr) {
+        for (int dc = 0; dc < 2; ++dc) {
+          const size_t k = static_cast<size_t>(r0 + dr) * n + (c0 + dc);
+          if (std::isnan(ch->z_m[k])) continue;
+          sz += ch->z_m[k];
+          sc += ch->count[k];
+          ss += std::isnan(ch->sigma_m[k]) ? 0.0 : double(ch->sigma_m[k]) * ch->sigma_m[k];
+          ++m;
+        }
+      }
+      if (m == 0) continue;
+      const size_t k = static_cast<size_t>(r) * n + c;
+      out.z_m[k] = static_cast<float>(sz / m);
+      out.count[k] = static_cast<float>(sc);
+      out.sigma_m[k] = static_cast<float>(std::sqrt(ss) / m);
+    }
+  }
+  return out;
+}
+
+std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,
+                                          const SiteTiling& tiling, const DemConfig& config) {
+  std::map<TileId, DemTile> out;
+  const Heightmap h = ExtractTopSurface(volume, config.min_weight);
+  const TileRange nat = tiling.RangeAt(tiling.native_zoom);
+  std::vector<TileId> ids;
+  for (int y = nat.y0; y <= nat.y1; ++y)
+    for (int x = nat.x0; x <= nat.x1; ++x) ids.push_back({nat.z, x, y});
+  std::vector<DemTile> tiles(ids.size());
+  tbb::parallel_for(size_t{0}, ids.size(),
+                    [&](size_t i) { tiles[i] = RenderTile(h, frame, ids[i], config); });
+  for (size_t i = 0; i < ids.size(); ++i) {
+    if (tiles[i].AnyObserved()) out.emplace(ids[i], std::move(tiles[i]));
+  }
+  for (int z = tiling.native_zoom - 1; z >= tiling.min_zoom; --z) {
+    const TileRange range = tiling.RangeAt(z);
+    for (int y = range.y0; y <= range.y1; ++y) {
+      for (int x = range.x0; x <= range.x1; ++x) {
+        const DemTile* children[4];
+        bool any = false;
+        for (int k = 0; k < 4; ++k) {
+          auto it = out.find({z + 1, 2 * x + (k & 1), 2 * y + (k >> 1)});
+          children[k] = it == out.end() ? nullptr : &it->second;
+          any = any || children[k];
+        }
+        if (!any) continue;
+        DemTile t = Downsample({z, x, y}, children, config.tile_px);
+        if (t.AnyObserved()) out.emplace(TileId{z, x, y}, std::move(t));
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace strata::mapping
