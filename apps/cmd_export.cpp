@@ -3,11 +3,13 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "commands.h"
 #include "progress.h"
 #include "strata/mapping/dem_pyramid.h"
 #include "strata/mapping/store.h"
+#include "strata/mapping/volumes.h"
 
 namespace strata::apps {
 namespace {
@@ -76,9 +78,78 @@ void RunExportTiles(const ExportTilesOptions& o) {
               tiling.native_zoom, bytes / 1e6, o.out.c_str());
 }
 
+struct DiffOptions {
+  std::string store_dir, polygon;
+  int64_t from = 0, to = 0;
+  bool json = false;
+  double lod_sigmas = 1.96;
+};
+
+void RunDiff(const DiffOptions& o) {
+  auto store = Unwrap(mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kRead));
+  const auto& s = store->site();
+  const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
+  std::vector<mapping::Polygon> polygons;
+  if (!o.polygon.empty()) polygons = Unwrap(mapping::ReadGeoJsonPolygons(o.polygon, frame));
+  mapping::Heightmap h[2];
+  const int64_t ids[2] = {o.from, o.to};
+  for (int k = 0; k < 2; ++k) {
+    mapping::TsdfVolume volume(s.tsdf);
+    Unwrap(store->Reconstruct(ids[k], volume));
+    h[k] = mapping::ProductSurface(volume);
+  }
+  mapping::VolumeOptions vo;
+  vo.lod_sigmas = o.lod_sigmas;
+  if (!polygons.empty()) vo.polygons = &polygons;
+  const mapping::VolumeReport r = mapping::ComputeVolumes(h[0], h[1], vo);
+  if (o.json) {
+    const nlohmann::json j = {{"from", o.from},
+                              {"to", o.to},
+                              {"frame", "site ENU (metric)"},
+                              {"cells", r.cells},
+                              {"area_m2", r.area_m2},
+                              {"cut_m3", r.cut_m3},
+                              {"fill_m3", r.fill_m3},
+                              {"cut_area_m2", r.cut_area_m2},
+                              {"fill_area_m2", r.fill_area_m2},
+                              {"net_m3", r.net_m3},
+                              {"net_sigma_m3", r.net_sigma_m3},
+                              {"lod_sigmas", o.lod_sigmas},
+                              {"max_lowering_m", r.max_lowering_m},
+                              {"max_raising_m", r.max_raising_m}};
+    std::printf("%s\n", j.dump(2).c_str());
+    return;
+  }
+  std::printf("versions %lld -> %lld, %s: %lld cells observed in both, %.1f m^2\n",
+              static_cast<long long>(o.from), static_cast<long long>(o.to),
+              polygons.empty() ? "whole site" : o.polygon.c_str(), static_cast<long long>(r.cells),
+              r.area_m2);
+  std::printf("cut  %10.2f m^3 over %8.1f m^2 (beyond %.2f sigma)\n", r.cut_m3, r.cut_area_m2,
+              o.lod_sigmas);
+  std::printf("fill %10.2f m^3 over %8.1f m^2\n", r.fill_m3, r.fill_area_m2);
+  std::printf("net  %10.2f m^3 +- %.2f (1 sigma, cells independent)\n", r.net_m3, r.net_sigma_m3);
+  std::printf("largest lowering %.2f m, raising %.2f m\n", r.max_lowering_m, r.max_raising_m);
+}
+
 }  // namespace
 
 void RegisterExportCommands(CLI::App& app) {
+  auto d = std::make_shared<DiffOptions>();
+  auto* diff = app.add_subcommand(
+      "diff",
+      "Height change and cut/fill volumes between two versions, in the site's metric frame,\n"
+      "over cells observed in both (cut and fill beyond a level of detection).");
+  diff->add_option("--store", d->store_dir, "store directory")->required();
+  diff->add_option("--from", d->from, "version A")->required()->check(CLI::PositiveNumber);
+  diff->add_option("--to", d->to, "version B")->required()->check(CLI::PositiveNumber);
+  diff->add_option("--polygon", d->polygon, "GeoJSON (Multi)Polygon, WGS84: restrict to it")
+      ->check(CLI::ExistingFile);
+  diff->add_option("--lod", d->lod_sigmas, "level of detection, in combined sigmas")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  diff->add_flag("--json", d->json, "print the report as JSON");
+  diff->callback([d] { RunDiff(*d); });
+
   auto* exp = app.add_subcommand("export", "Write map products of a version to files");
   exp->require_subcommand(1);
   auto o = std::make_shared<ExportTilesOptions>();

@@ -35,4 +35,6 @@ strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test
 target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)
 strata_test(products_test SOURCES mapping/tiles_test.cpp mapping/dem_tile_test.cpp
-  mapping/dem_pyramid_test.cpp LIBS strata::mapping GDAL::GDAL)
+  mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp LIBS strata::mapping GDAL::GDAL)
+strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
+  LIBS strata::mapping strata::ingest strata::sim)

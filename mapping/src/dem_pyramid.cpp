@@ -20,6 +20,13 @@ Eigen::Vector2d MercatorToEnu(const SiteFrame& frame, double x, double y) {
 
 }  // namespace
 
+Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config) {
+  Heightmap h = ExtractTopSurface(volume, config.min_weight);
+  DropIsolatedCells(h);
+  FillSmallHoles(h);
+  return h;
+}
+
 SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0, double y0, double x1, double y1,
                           double voxel_m, int tile_px) {
   SiteTiling t;
@@ -125,7 +132,7 @@ DemTile Downsample(const TileId& parent, const DemTile* const children[4], int n
 std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,
                                           const SiteTiling& tiling, const DemConfig& config) {
   std::map<TileId, DemTile> out;
-  const Heightmap h = ExtractTopSurface(volume, config.min_weight);
+  const Heightmap h = ProductSurface(volume, config);
   const TileRange nat = tiling.RangeAt(tiling.native_zoom);
   std::vector<TileId> ids;
   for (int y = nat.y0; y <= nat.y1; ++y)

@@ -1,5 +1,6 @@
 #include "strata/mapping/heightmap.h"
 
+#include <algorithm>
 #include <limits>
 
 namespace strata::mapping {
@@ -40,6 +41,60 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight) {
     }
   }
   return h;
+}
+
+int64_t DropIsolatedCells(Heightmap& h, int r, double max_dev_m) {
+  const std::vector<float> z = h.z_m;
+  int64_t dropped = 0;
+  std::vector<float> window;
+  for (int j = 0; j < h.ny; ++j) {
+    for (int i = 0; i < h.nx; ++i) {
+      const size_t k = static_cast<size_t>(j) * h.nx + i;
+      if (std::isnan(z[k])) continue;
+      window.clear();
+      for (int jj = std::max(0, j - r); jj <= std::min(h.ny - 1, j + r); ++jj)
+        for (int ii = std::max(0, i - r); ii <= std::min(h.nx - 1, i + r); ++ii) {
+          const float v = z[static_cast<size_t>(jj) * h.nx + ii];
+          if (!std::isnan(v)) window.push_back(v);
+        }
+      if (window.size() < 5) continue;
+      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+      if (std::fabs(z[k] - window[window.size() / 2]) > max_dev_m) {
+        h.z_m[k] = std::numeric_limits<float>::quiet_NaN();
+        h.weight[k] = 0;
+        ++dropped;
+      }
+    }
+  }
+  return dropped;
+}
+
+void FillSmallHoles(Heightmap& h, int passes, int min_neighbours) {
+  for (int pass = 0; pass < passes; ++pass) {
+    const std::vector<float> z = h.z_m, w = h.weight;
+    for (int j = 0; j < h.ny; ++j) {
+      for (int i = 0; i < h.nx; ++i) {
+        const size_t k = static_cast<size_t>(j) * h.nx + i;
+        if (!std::isnan(z[k])) continue;
+        double sz = 0, sw = 0;
+        int n = 0;
+        for (int dj = -1; dj <= 1; ++dj) {
+          for (int di = -1; di <= 1; ++di) {
+            const int ii = i + di, jj = j + dj;
+            if ((di == 0 && dj == 0) || ii < 0 || jj < 0 || ii >= h.nx || jj >= h.ny) continue;
+            const size_t kk = static_cast<size_t>(jj) * h.nx + ii;
+            if (std::isnan(z[kk])) continue;
+            sz += z[kk];
+            sw += w[kk];
+            ++n;
+          }
+        }
+        if (n < min_neighbours) continue;
+        h.z_m[k] = static_cast<float>(sz / n);
+        h.weight[k] = static_cast<float>(sw / n);
+      }
+    }
+  }
 }
 
 }  // namespace strata::mapping

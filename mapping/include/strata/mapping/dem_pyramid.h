@@ -18,7 +18,10 @@ namespace strata::mapping {
 
 struct DemConfig {
   int tile_px = 256;
-  float min_weight = 3.0f;  ///< TSDF voxels below this weight are not surface (outliers)
+  /// TSDF voxels below this weight are not surface. One ping's hit is weight 1, and a
+  /// survey at 2 m/s leaves many columns hit once: isolated returns are dropped by their
+  /// neighbours instead (DropIsolatedCells).
+  float min_weight = 1.0f;
   /// A priori vertical sigma of one sounding, m: the uncertainty band is this over the
   /// square root of the observation count (the TSDF keeps no per-voxel variance).
   double sounding_sigma_m = 0.05;
@@ -36,6 +39,10 @@ struct SiteTiling {
 /// The tiling of a site whose map-frame (ENU) extent is [x0, x1] x [y0, y1] metres.
 SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, double x1_m,
                           double y1_m, double voxel_m, int tile_px = 256);
+
+/// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
+/// one-cell gaps filled (heightmap.h).
+Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config = {});
 
 /// Samples a native-zoom tile from a heightmap: each pixel centre is taken to the map
 /// frame and interpolated bilinearly between the four surrounding cells that are

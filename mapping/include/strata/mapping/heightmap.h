@@ -26,4 +26,16 @@ struct Heightmap {
 /// interpolated. Low-weight voxels (outliers, eroded surfaces) are ignored.
 Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight);
 
+/// Drops cells whose height is more than `max_dev_m` from the median of the observed
+/// cells in the (2 r + 1)^2 window around them (at least 5 of them): isolated returns
+/// (multipath, fish) that a low weight threshold lets through. Returns the number dropped.
+int64_t DropIsolatedCells(Heightmap& h, int r = 2, double max_dev_m = 0.3);
+
+/// Fills gaps between observed cells, as gridding software interpolates within a search
+/// radius: per pass, an unobserved cell with at least `min_neighbours` observed cells
+/// among its 8 neighbours (taken from the previous pass) gets their mean height and
+/// weight. Sparse along-track sampling (pings 2 voxels apart) leaves such one-cell gaps.
+/// Edges do not grow far: a cell beyond an edge has at most 3 observed neighbours.
+void FillSmallHoles(Heightmap& h, int passes = 2, int min_neighbours = 4);
+
 }  // namespace strata::mapping
