@@ -78,6 +78,28 @@ void RunExportTiles(const ExportTilesOptions& o) {
               tiling.native_zoom, bytes / 1e6, o.out.c_str());
 }
 
+struct ExportDemOptions {
+  std::string store_dir, out;
+  int64_t version = 0;
+};
+
+void RunExportDem(const ExportDemOptions& o) {
+  auto store = Unwrap(mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kRead));
+  const auto versions = Unwrap(store->Versions());
+  if (versions.empty()) throw DataError(o.store_dir + ": the store has no versions yet");
+  const int64_t v = o.version > 0 ? o.version : versions.back().id;
+  const auto& s = store->site();
+  mapping::TsdfVolume volume(s.tsdf);
+  Unwrap(store->Reconstruct(v, volume));
+  const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
+  const std::string crs = s.projected_crs.empty() ? "EPSG:32629" : s.projected_crs;
+  const auto r = Unwrap(
+      mapping::ExportDemCog(mapping::ProductSurface(volume), frame, crs, s.vertical_datum, o.out));
+  std::printf("version %lld: %d x %d cells of %.2f m in %s (%lld observed) -> %s\n",
+              static_cast<long long>(v), r.width, r.height, r.cell_m, crs.c_str(),
+              static_cast<long long>(r.observed), o.out.c_str());
+}
+
 struct DiffOptions {
   std::string store_dir, polygon;
   int64_t from = 0, to = 0;
@@ -176,6 +198,16 @@ void RegisterExportCommands(CLI::App& app) {
       ->check(CLI::IsMember({256, 512}))
       ->capture_default_str();
   tiles->callback([o] { RunExportTiles(*o); });
+  auto e = std::make_shared<ExportDemOptions>();
+  auto* dem = exp->add_subcommand(
+      "dem",
+      "The site DEM as a Cloud Optimized GeoTIFF in the site's projected CRS: elevation\n"
+      "above the site datum, uncertainty and count bands, float32, nodata -9999, overviews.");
+  dem->add_option("--store", e->store_dir, "store directory")->required();
+  dem->add_option("--out", e->out, "output file (.tif)")->required();
+  dem->add_option("--version", e->version, "version id (default: the latest)")
+      ->check(CLI::PositiveNumber);
+  dem->callback([e] { RunExportDem(*e); });
 }
 
 }  // namespace strata::apps

@@ -14,7 +14,8 @@ add_library(strata_mapping STATIC
   src/tiles.cpp
   src/dem_tile.cpp
   src/dem_pyramid.cpp
-  src/volumes.cpp)
+  src/volumes.cpp
+  src/dem_export.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping

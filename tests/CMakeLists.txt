@@ -37,4 +37,4 @@ strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest
 strata_test(products_test SOURCES mapping/tiles_test.cpp mapping/dem_tile_test.cpp
   mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp LIBS strata::mapping GDAL::GDAL)
 strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
-  LIBS strata::mapping strata::ingest strata::sim)
+  LIBS strata::mapping strata::ingest strata::sim GDAL::GDAL)

@@ -20,6 +20,30 @@ Eigen::Vector2d MercatorToEnu(const SiteFrame& frame, double x, double y) {
 
 }  // namespace
 
+bool SampleSurface(const Heightmap& h, double x_m, double y_m, float& z_m, float& weight) {
+  if (h.nx == 0) return false;
+  // Fractional cell coordinates (cell centres at integers).
+  const double fi = x_m / h.cell_m - h.i0, fj = y_m / h.cell_m - h.j0;
+  const int i = static_cast<int>(std::floor(fi)), j = static_cast<int>(std::floor(fj));
+  const double a = fi - i, b = fj - j;
+  const double wts[4] = {(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b};
+  const int di[4] = {0, 1, 0, 1}, dj[4] = {0, 0, 1, 1};
+  double sz = 0, sw = 0, sc = 0;
+  for (int k = 0; k < 4; ++k) {
+    const int ii = i + di[k], jj = j + dj[k];
+    if (!(wts[k] > 0) || ii < 0 || jj < 0 || ii >= h.nx || jj >= h.ny) continue;
+    const size_t q = static_cast<size_t>(jj) * h.nx + ii;
+    if (std::isnan(h.z_m[q])) continue;
+    sz += wts[k] * h.z_m[q];
+    sc += wts[k] * h.weight[q];
+    sw += wts[k];
+  }
+  if (!(sw > 1e-6)) return false;
+  z_m = static_cast<float>(sz / sw);
+  weight = static_cast<float>(sc / sw);
+  return true;
+}
+
 Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config) {
   Heightmap h = ExtractTopSurface(volume, config.min_weight);
   DropIsolatedCells(h);
@@ -60,40 +84,17 @@ DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
   const Eigen::Vector2d ne = MercatorToEnu(frame, b.x1, b.y1);
   const Eigen::Vector2d sw = MercatorToEnu(frame, b.x0, b.y0);
   const Eigen::Vector2d se = MercatorToEnu(frame, b.x1, b.y0);
-  const double cell = h.cell_m;
-  auto cell_at = [&](int i, int j, float& z, float& w) {
-    if (i < 0 || j < 0 || i >= h.nx || j >= h.ny) return false;
-    const size_t k = static_cast<size_t>(j) * h.nx + i;
-    z = h.z_m[k];
-    w = h.weight[k];
-    return !std::isnan(z);
-  };
   for (int r = 0; r < n; ++r) {
     const double v = (r + 0.5) / n;
     for (int c = 0; c < n; ++c) {
       const double u = (c + 0.5) / n;
       const Eigen::Vector2d p = (1 - v) * ((1 - u) * nw + u * ne) + v * ((1 - u) * sw + u * se);
-      // Fractional cell coordinates (cell centres at integers).
-      const double fi = p.x() / cell - h.i0, fj = p.y() / cell - h.j0;
-      const int i = static_cast<int>(std::floor(fi)), j = static_cast<int>(std::floor(fj));
-      const double a = fi - i, bb = fj - j;
-      double sz = 0, sw_ = 0, sc = 0;
-      const double wts[4] = {(1 - a) * (1 - bb), a * (1 - bb), (1 - a) * bb, a * bb};
-      const int di[4] = {0, 1, 0, 1}, dj[4] = {0, 0, 1, 1};
-      for (int k = 0; k < 4; ++k) {
-        float z = 0, w = 0;
-        if (wts[k] > 0 && cell_at(i + di[k], j + dj[k], z, w)) {
-          sz += wts[k] * z;
-          sc += wts[k] * w;
-          sw_ += wts[k];
-        }
-      }
-      if (!(sw_ > 1e-6)) continue;
+      float z = 0, w = 0;
+      if (!SampleSurface(h, p.x(), p.y(), z, w)) continue;
       const size_t k = static_cast<size_t>(r) * n + c;
-      tile.z_m[k] = static_cast<float>(sz / sw_);
-      tile.count[k] = static_cast<float>(sc / sw_);
-      tile.sigma_m[k] =
-          static_cast<float>(config.sounding_sigma_m / std::sqrt(std::max(1.0, sc / sw_)));
+      tile.z_m[k] = z;
+      tile.count[k] = w;
+      tile.sigma_m[k] = static_cast<float>(config.sounding_sigma_m / std::sqrt(std::max(1.0f, w)));
     }
   }
   return tile;

@@ -3,8 +3,12 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+
+#include <gdal.h>
+#include <ogr_srs_api.h>
 
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/pose_trajectory.h"
@@ -101,6 +105,75 @@ TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
   EXPECT_NEAR(r.cut_m3, sum->removed_volume_m3, 0.05 * sum->removed_volume_m3);
   EXPECT_NEAR(-r.net_m3, sum->removed_volume_m3, 0.05 * sum->removed_volume_m3);
   EXPECT_LT(r.fill_m3, 0.02 * sum->removed_volume_m3);  // nothing was added
+  fs::remove_all(dir);
+}
+
+TEST(DemSim, ExportedCogMatchesTheTrueTerrain) {
+  const fs::path dir = fs::temp_directory_path() / ("strata-cog-" + std::to_string(getpid()));
+  sim::SimConfig c;
+  ASSERT_TRUE(sim::ScenarioConfig("small", c));
+  ASSERT_TRUE(sim::Simulate(c, dir.string()).ok());
+  auto traj = ingest::PoseTrajectory::ReadTum((dir / "truth/trajectory.tum").string());
+  auto terrain = sim::ReadTerrainLocal((dir / "truth/terrain_local.tif").string());
+  ASSERT_TRUE(traj.ok() && terrain.ok());
+  TsdfVolume volume;
+  Integrate(dir / "survey.slog", *traj, volume);
+  const SiteFrame frame({c.origin_lat_deg, c.origin_lon_deg, c.origin_h_m});
+  const std::string cog = (dir / "site.tif").string();
+  auto ex = ExportDemCog(ProductSurface(volume), frame, "EPSG:32629", "origin height", cog);
+  ASSERT_TRUE(ex.ok()) << ex.error().message;
+  GDALAllRegister();
+  GDALDatasetH ds = GDALOpen(cog.c_str(), GA_ReadOnly);
+  ASSERT_NE(ds, nullptr);
+  double gt[6];
+  ASSERT_EQ(GDALGetGeoTransform(ds, gt), CE_None);
+  EXPECT_NEAR(gt[1], 0.1, 1e-9);
+  EXPECT_NEAR(gt[5], -0.1, 1e-9);
+  EXPECT_NEAR(std::remainder(gt[0], 0.1), 0.0, 1e-6);  // aligned to the cell size
+  EXPECT_EQ(GDALGetRasterCount(ds), 3);
+  OGRSpatialReferenceH srs = OSRNewSpatialReference(GDALGetProjectionRef(ds));
+  EXPECT_STREQ(OSRGetAuthorityCode(srs, nullptr), "32629");
+  EXPECT_GT(GDALGetOverviewCount(GDALGetRasterBand(ds, 1)), 0);
+  const int w = GDALGetRasterXSize(ds), hgt = GDALGetRasterYSize(ds);
+  std::vector<float> z(static_cast<size_t>(w) * hgt);
+  ASSERT_EQ(GDALRasterIO(GDALGetRasterBand(ds, 1), GF_Read, 0, 0, w, hgt, z.data(), w, hgt,
+                         GDT_Float32, 0, 0),
+            CE_None);
+  // Against the truth at each cell centre: UTM -> lon/lat -> site frame.
+  OGRSpatialReferenceH geo = OSRNewSpatialReference(nullptr);
+  OSRImportFromEPSG(geo, 4326);
+  OSRSetAxisMappingStrategy(geo, OAMS_TRADITIONAL_GIS_ORDER);
+  OSRSetAxisMappingStrategy(srs, OAMS_TRADITIONAL_GIS_ORDER);
+  OGRCoordinateTransformationH t = OCTNewCoordinateTransformation(srs, geo);
+  std::vector<double> errs;
+  for (int r = 0; r < hgt; r += 2) {
+    for (int col = 0; col < w; col += 2) {
+      const float v = z[static_cast<size_t>(r) * w + col];
+      if (v == -9999.0f) continue;
+      double x = gt[0] + (col + 0.5) * gt[1], y = gt[3] + (r + 0.5) * gt[5], zz = 0;
+      ASSERT_TRUE(OCTTransform(t, 1, &x, &y, &zz));
+      const Eigen::Vector3d p = frame.ToEnu({y, x, c.origin_h_m});
+      errs.push_back(std::fabs(v - terrain->Height(p.x(), p.y())));
+    }
+  }
+  OCTDestroyCoordinateTransformation(t);
+  OSRDestroySpatialReference(geo);
+  OSRDestroySpatialReference(srs);
+  GDALClose(ds);
+  ASSERT_GT(errs.size(), 5000u);
+  double s2 = 0;
+  for (double e : errs) s2 += e * e;
+  std::sort(errs.begin(), errs.end());
+  const double rms = std::sqrt(s2 / errs.size()), p95 = errs[errs.size() * 95 / 100];
+  const double gross = double(errs.end() - std::upper_bound(errs.begin(), errs.end(), 0.5));
+  std::printf("COG vs truth: %zu cells, RMS %.4f m, p95 %.4f m, max %.3f m, %.2f %% over 0.5 m\n",
+              errs.size(), rms, p95, errs.back(), 100 * gross / errs.size());
+  // IHO S-44 Exclusive Order at 12 m (0.175 m, as the TSDF's own target) for the p95.
+  EXPECT_LT(p95, 0.175);
+  // The RMS is dominated by the few cells over 0.5 m (outlier clusters at the survey's
+  // edges, where too few neighbours vote them out; BENCHMARKS.md).
+  EXPECT_LT(gross / errs.size(), 0.01);
+  EXPECT_LT(rms, 0.2);
   fs::remove_all(dir);
 }
 

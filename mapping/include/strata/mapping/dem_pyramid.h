@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <map>
+#include <string>
 #include <vector>
 
 #include "strata/mapping/dem_tile.h"
@@ -13,6 +14,7 @@
 #include "strata/mapping/site_frame.h"
 #include "strata/mapping/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
+#include "strata/result.h"
 
 namespace strata::mapping {
 
@@ -43,6 +45,25 @@ SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, doub
 /// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
 /// one-cell gaps filled (heightmap.h).
 Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config = {});
+
+/// The surface at a map-frame point: bilinear between the observed cells of the four
+/// around it (renormalized when some are unobserved). False if none is observed.
+bool SampleSurface(const Heightmap& h, double x_m, double y_m, float& z_m, float& weight);
+
+struct DemExport {
+  int width = 0, height = 0;
+  double cell_m = 0;
+  int64_t observed = 0;  ///< cells with an elevation
+};
+
+/// The site DEM as a Cloud Optimized GeoTIFF in the projected CRS `crs` (e.g.
+/// "EPSG:32629"), cells of the heightmap's size aligned to multiples of it: band 1
+/// elevation above the site datum (m), band 2 vertical uncertainty (m), band 3 count;
+/// float32, nodata -9999, deflate, overviews; the vertical datum in the metadata.
+/// Errors: kInvalidArgument (CRS), kIo / kInternal (GDAL).
+Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const std::string& crs,
+                               const std::string& vertical_datum, const std::string& path,
+                               const DemConfig& config = {});
 
 /// Samples a native-zoom tile from a heightmap: each pixel centre is taken to the map
 /// frame and interpolated bilinearly between the four surrounding cells that are
