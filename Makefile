@@ -17,8 +17,9 @@ build: setup
 
 # Until the server and viewer exist, the demo simulates the reference survey and a dig
 # on the same site, ingests both into a store (poses: each log localized by its own
-# navigation records), lists the versions and verifies the store. A second run reuses
-# what exists.
+# navigation records), lists the versions, verifies the store, reports the dig's volume
+# and exports the DEM tile pyramid and the site DEM (COG). A second run reuses what
+# exists.
 DEMO := demo-data
 demo: build
 	@test -f $(DEMO)/bejanca/survey.slog || \
@@ -30,6 +31,11 @@ demo: build
 	$(STRATA) ingest $(DEMO)/dig/survey_2.slog --store $(DEMO)/store
 	$(STRATA) versions --store $(DEMO)/store
 	$(STRATA) verify --store $(DEMO)/store
+	@last=$$($(STRATA) versions --store $(DEMO)/store --json | python3 -c 'import json,sys; print(json.load(sys.stdin)[-1]["id"])'); \
+	  echo "== the dig: volume between the two surveys of it (versions $$((last - 1)) and $$last)"; \
+	  $(STRATA) diff --store $(DEMO)/store --from $$((last - 1)) --to $$last
+	$(STRATA) export tiles --store $(DEMO)/store --out $(DEMO)/tiles
+	$(STRATA) export dem --store $(DEMO)/store --out $(DEMO)/site.tif
 
 unit: build
 	ctest --preset $(PRESET) -j2

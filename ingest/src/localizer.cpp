@@ -180,7 +180,7 @@ class Eskf {
     const Eigen::Matrix<double, M, M> S = H * PHt + R;
     const Eigen::Matrix<double, M, M> S_inv = S.inverse();  // closed form for M <= 3
     const double nis = r.dot(S_inv * r);
-    if (!(nis <= gate)) return -std::max(nis, 1e-300);
+    if (!std::isfinite(nis) || !(nis <= gate)) return -std::max(std::fabs(nis), 1e-300);
     const Eigen::Matrix<double, 15, M> K = PHt * S_inv;
     const Vec15 dx = K * r;
     const Mat15 IKH = Mat15::Identity() - K * H;
@@ -377,6 +377,11 @@ std::string ReportJson(const LocalizerReport& r) {
 Result<LocalizationResult> LocalizeLog(const std::string& log_path, const LocalizerOptions& o,
                                        const std::function<void(double)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();
+  if (!(o.node_interval_s > 0 && o.node_interval_s <= 10) || !(o.mag_rate_hz > 0) ||
+      !(o.align_s >= 0))
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        "localizer options: node_interval_s in (0, 10], mag_rate_hz > 0, align_s >= 0");
   auto reader_r = LogReader::Open(log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader_r) return reader_r.error();
   LogReader& reader = **reader_r;
@@ -389,11 +394,13 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
 
   LocalizationResult result;
   LocalizerReport& rep = result.report;
-  auto meta = [&](const char* key, double fallback) {
+  // A header value, if it parses and is in [lo, hi]; else the fallback.
+  auto meta = [&](const char* key, double fallback, double lo = -1e300, double hi = 1e300) {
     auto it = h.metadata().find(key);
     if (it == h.metadata().end()) return fallback;
     try {
-      return std::stod(it->second);
+      const double v = std::stod(it->second);
+      return std::isfinite(v) && v >= lo && v <= hi ? v : fallback;
     } catch (...) {
       return fallback;
     }
@@ -402,11 +409,14 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
       o.gravity_mps2 > 0
           ? o.gravity_mps2
           : meta("gravity_mps2",
-                 GeographicLib::NormalGravity::WGS84().SurfaceGravity(h.site().origin().lat_deg()));
-  rep.water_density_kgpm3 =
-      o.water_density_kgpm3 > 0 ? o.water_density_kgpm3 : meta("water_density_kgpm3", 1000);
+                 GeographicLib::NormalGravity::WGS84().SurfaceGravity(h.site().origin().lat_deg()),
+                 9.7, 9.9);
+  rep.water_density_kgpm3 = o.water_density_kgpm3 > 0
+                                ? o.water_density_kgpm3
+                                : meta("water_density_kgpm3", 1000, 990, 1050);
   rep.declination_rad =
-      (std::isnan(o.declination_deg) ? meta("magnetic_declination_deg", 0) : o.declination_deg) *
+      (std::isnan(o.declination_deg) ? meta("magnetic_declination_deg", 0, -180, 180)
+                                     : o.declination_deg) *
       M_PI / 180;
 
   // Sources and their extrinsics.
@@ -636,7 +646,12 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
   // 4. Forward filter.
   std::vector<Node> nodes;
   std::vector<Prediction> predictions;  // parallel to nodes when smoothing
-  nodes.reserve(static_cast<size_t>((ev.back().t - ev.front().t) / o.node_interval_s * 1.5) + 16);
+  {
+    // Capped: one bad timestamp must not ask for the memory of a century of nodes.
+    const double span = std::clamp(ev.back().t - ev.front().t, 0.0, 86400.0);
+    nodes.reserve(std::min<size_t>(static_cast<size_t>(span / o.node_interval_s * 1.5) + 16,
+                                   size_t{1} << 20));
+  }
   if (o.smooth) predictions.reserve(nodes.capacity());
   bool started = false;
   double t_cur = 0, t_node = 0;
@@ -645,6 +660,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
   double c_svs = 0;  // latest sound speed at the transducer
   int profile = -1;
   double mag_next_t = -INFINITY;
+  double last_gnss_heading_t = -INFINITY;  // magnetometer heading only without it
   double zupt_next_t = -INFINITY;
   const double pressure_sigma_pa = o.pressure_sigma_pa > 0 ? o.pressure_sigma_pa : 300.0;
 
@@ -673,7 +689,9 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
     constexpr int M = decltype(r)::RowsAtCompileTime;
     Stats& st = stats[source];
     double thr = gate[source][M];
-    if (st.consecutive_rejects >= 10) thr = INFINITY;  // re-acquire after a long refusal
+    // Re-acquire after a long refusal (the filter, not the sensor, may be wrong), with a
+    // wide but finite gate: a non-finite or absurd innovation never gets in.
+    if (st.consecutive_rejects >= 10) thr = 100 * thr;
     const double nis = f.Update<M>(r, H, R, thr);
     st.Add(t, r, nis);
     if (nis >= 0) after_update();
@@ -743,7 +761,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           if (f.Update<3>(-f.x.v, H, R, INFINITY) >= 0) after_update();
         }
         // Magnetometer heading (when no GNSS heading), decimated.
-        if (e.flag && !gnss_heading && e.t >= mag_next_t) {
+        if (e.flag && !(gnss_heading && e.t - last_gnss_heading_t < 5.0) && e.t >= mag_next_t) {
           mag_next_t = e.t + 1.0 / o.mag_rate_hz;
           const Mat3 Rnb = f.x.q.toRotationMatrix();
           const double yaw = Yaw(Rnb);
@@ -807,10 +825,11 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           if (profile >= 0 && e.s1 > 0) {
             const double d_ref = e.b.z() + water_level_m;
             const double d_tgt = f.x.p.z() + water_level_m;
-            double c = 0;
+            // Travel time is the integral of ds / c: the path's speed is the harmonic mean.
+            double slowness = 0;
             for (int k = 0; k < 16; ++k)
-              c += profiles[profile].SpeedAt(d_ref + (k + 0.5) / 16 * (d_tgt - d_ref)) / 16;
-            scale = c / e.s1;
+              slowness += 1 / profiles[profile].SpeedAt(d_ref + (k + 0.5) / 16 * (d_tgt - d_ref));
+            scale = 16 / slowness / e.s1;
           }
           const Mat3 Rq = ax.q.toRotationMatrix();
           if (ax.kind2 == proto::Usbl::INVERTED_USBL) {
@@ -857,6 +876,7 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
           Hh.block<1, 3>(0, kTh) = YawJacobianLocal(Rn);
           Eigen::Matrix<double, 1, 1> Rh(std::max(ax.s2, 1e-3) * std::max(ax.s2, 1e-3));
           apply(hr, Hh, Rh, hs, e.t);
+          last_gnss_heading_t = e.t;
         }
         break;
       }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 namespace strata::mapping {
 namespace {
@@ -101,6 +102,7 @@ DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
 }
 
 DemTile Downsample(const TileId& parent, const DemTile* const children[4], int n) {
+  if (n < 2 || n % 2) throw std::invalid_argument("Downsample: tile size must be even");
   DemTile out = DemTile::Empty(parent, n);
   const int half = n / 2;
   for (int r = 0; r < n; ++r) {

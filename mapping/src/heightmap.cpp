@@ -57,7 +57,12 @@ int64_t DropIsolatedCells(Heightmap& h, int r, double max_dev_m) {
           const float v = z[static_cast<size_t>(jj) * h.nx + ii];
           if (!std::isnan(v)) window.push_back(v);
         }
-      if (window.size() < 5) continue;
+      if (window.size() < 4) {  // itself and at most 2 others: a stray return
+        h.z_m[k] = std::numeric_limits<float>::quiet_NaN();
+        h.weight[k] = 0;
+        ++dropped;
+        continue;
+      }
       std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
       if (std::fabs(z[k] - window[window.size() / 2]) > max_dev_m) {
         h.z_m[k] = std::numeric_limits<float>::quiet_NaN();

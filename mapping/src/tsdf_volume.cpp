@@ -303,7 +303,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     i = j;
   }
 
-  const float w_max = config_.w_max, erosion = config_.carve_erosion;
+  const float w_max = config_.w_max, erosion = config_.carve_erosion, keep = config_.carve_keep;
   const float ftrunc = static_cast<float>(trunc);
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
@@ -356,7 +356,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               ++n_surface;
             } else if (on && W > 0 && D <= 0) {
               // Free space through a voxel held solid: erode it.
-              const float w_left = W - erosion * w;
+              const float w_left = W * keep - erosion * w;
               ++n_carved;
               if (w_left <= 0) {
                 leaf->setValueOff(off, ftrunc);

@@ -82,6 +82,7 @@ VolumeReport ComputeVolumes(const Heightmap& a, const Heightmap& b, const Volume
   const double cell = a.cell_m > 0 ? a.cell_m : b.cell_m;
   r.cell_area_m2 = cell * cell;
   if (a.nx == 0 || b.nx == 0) return r;
+  if (std::fabs(a.cell_m - b.cell_m) > 1e-9 * cell) return r;  // not comparable: no cells
   // The common index window.
   const int i0 = std::max(a.i0, b.i0), j0 = std::max(a.j0, b.j0);
   const int i1 = std::min(a.i0 + a.nx, b.i0 + b.nx), j1 = std::min(a.j0 + a.ny, b.j0 + b.ny);

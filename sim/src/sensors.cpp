@@ -202,10 +202,12 @@ bool UsblModel::Sample(double t, const Kinematics& k, const mapping::SiteFrame& 
       p += (n_.outlier_min_m + u(rng_) * (n_.outlier_max_m - n_.outlier_min_m)) * dir;
     }
   }
-  // Mean sound speed over the depths the ping crosses (what the system assumed).
+  // Effective sound speed over the depths the ping crosses (what the system assumed):
+  // the harmonic mean, as travel time is the integral of ds / c.
   const double d0 = water_level_m - trx_.p_map.z(), d1 = water_level_m - target.z();
-  double c = 0;
-  for (int i = 0; i < 16; ++i) c += ssp.SpeedAt(d0 + (i + 0.5) / 16 * (d1 - d0)) / 16;
+  double slowness = 0;
+  for (int i = 0; i < 16; ++i) slowness += 1 / ssp.SpeedAt(d0 + (i + 0.5) / 16 * (d1 - d0));
+  const double c = 16 / slowness;
   out->set_kind(proto::Usbl::USBL);
   out->set_target("vehicle");
   Set(out->mutable_p_transceiver_target_m(), p);

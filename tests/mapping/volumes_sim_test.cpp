@@ -60,7 +60,9 @@ TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
   auto after = sim::ReadTerrainLocal((dir / "truth/terrain_local_after.tif").string());
   ASSERT_TRUE(traj.ok() && before.ok() && after.ok());
   TsdfVolume volume;
-  Integrate(dir / "survey_1.slog", *traj, volume);
+  // The site surveyed three times before the dig (heavy surfaces, as in a mine surveyed
+  // every week), once after it.
+  for (int pass = 0; pass < 3; ++pass) Integrate(dir / "survey_1.slog", *traj, volume);
   Heightmap a = ProductSurface(volume);
   Integrate(dir / "survey_2.slog", *traj, volume);
   Heightmap b = ProductSurface(volume);

@@ -27,8 +27,9 @@ struct Heightmap {
 Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight);
 
 /// Drops cells whose height is more than `max_dev_m` from the median of the observed
-/// cells in the (2 r + 1)^2 window around them (at least 5 of them): isolated returns
-/// (multipath, fish) that a low weight threshold lets through. Returns the number dropped.
+/// cells in the (2 r + 1)^2 window around them, and cells with fewer than 3 observed
+/// cells around them in it: isolated returns (multipath, fish) that a low weight
+/// threshold lets through. Returns the number dropped.
 int64_t DropIsolatedCells(Heightmap& h, int r = 2, double max_dev_m = 0.3);
 
 /// Fills gaps between observed cells, as gridding software interpolates within a search

@@ -38,6 +38,9 @@ struct TsdfConfig {
   float w_max = 64.0f;
   double carve_band_m = 3.0;   ///< free-space band ahead of the truncation band
   float carve_erosion = 2.0f;  ///< weight removed per free-space ray, times the ray's weight
+  /// Fraction of a solid voxel's weight a free-space ray leaves (before the erosion
+  /// above): a surface surveyed many times must still give way to one survey after a dig.
+  float carve_keep = 0.25f;
   /// @return false with a reason if a field is out of range.
   bool IsValid(std::string* why) const;
 };

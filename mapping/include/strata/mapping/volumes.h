@@ -5,7 +5,8 @@
 /// LocalCartesian): a metric frame whose areas are true ground areas to within 1e-6 over
 /// a site (closer than the UTM grid's 0.9996 scale), never in Web Mercator cells (their
 /// area is inflated by 1/cos^2(latitude), 1.74x at 40.7 N). Only cells observed in both
-/// versions count.
+/// versions count (with the product surface: observed, or one-cell gaps filled from at
+/// least 4 observed neighbours). Heightmaps of different cell sizes have no common cell.
 ///
 /// Change detection follows the DEM-of-difference practice of geomorphology (Wheaton et
 /// al. 2010, "Accounting for uncertainty in DEMs from repeat topographic surveys"): a
