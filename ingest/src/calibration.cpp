@@ -1,4 +1,5 @@
 #include "strata/ingest/calibration.h"
+#include "text_util.h"
 
 #include <Eigen/SVD>
 #include <algorithm>
@@ -18,16 +19,8 @@ constexpr double kMinAxisSpread = 1e-3;
 // lever arm along the common rotation axis is unobservable.
 constexpr double kMinTranslationConditioning = 1e-6;
 
-// A number as a person writes it ("0.01", not "0.010000").
-std::string Num(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%g", v);
-  return b;
-}
-
-Error Invalid(std::string message) {
-  return MakeError(ErrorCode::kInvalidArgument, std::move(message));
-}
+using detail::Invalid;
+using detail::Num;
 
 double AngleDeg(const Eigen::Matrix3d& R) { return RotationAngleRad(R) * 180.0 / M_PI; }
 

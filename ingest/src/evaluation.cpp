@@ -1,4 +1,5 @@
 #include "strata/ingest/evaluation.h"
+#include "text_util.h"
 
 #include <Eigen/SVD>
 #include <algorithm>
@@ -13,16 +14,8 @@
 namespace strata::ingest {
 namespace {
 
-// A number as a person writes it ("0.01", not "0.010000").
-std::string Num(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%g", v);
-  return b;
-}
-
-Error Invalid(std::string message) {
-  return MakeError(ErrorCode::kInvalidArgument, std::move(message));
-}
+using detail::Invalid;
+using detail::Num;
 
 // Index of the element of sorted `t` nearest to `x`, the earlier on a tie: numpy's
 // argmin(|t - x|) in evo's sync.matching_time_indices, by bisection.

@@ -91,8 +91,27 @@ TEST_F(Cli, LogCatPrintsOneJsonObjectPerRecord) {
   EXPECT_EQ(lines, expected);
 }
 
+TEST_F(Cli, EvalHelpAndErrors) {
+  for (const char* cmd :
+       {"eval --help", "eval ape --help", "eval rpe --help", "calibrate --help"}) {
+    const auto h = Strata(cmd);
+    EXPECT_EQ(h.exit_code, 0) << cmd;
+    EXPECT_NE(h.out.find("Usage"), std::string::npos) << cmd << ": " << h.out;
+  }
+  std::ofstream(Path("bad.tum")) << "# t x y z qx qy qz qw\n1 0 0 0 0 0 0 1\n2 0 0 zero 0 0 0 1\n";
+  const auto bad = Strata("eval ape --ref " + Path("bad.tum") + " --est " + Path("bad.tum"));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.out.find(Path("bad.tum") + ":3"), std::string::npos) << bad.out;
+  EXPECT_EQ(Strata("eval ape --align sim4 --ref " + Path("bad.tum") + " --est " + Path("bad.tum"))
+                .exit_code,
+            2);
+}
+
 TEST_F(Cli, EvalApeMatchesEvoOnFreiburgXyz) {
+  // ../shared/data beside the project root (see its README); skipped where absent.
   const std::string data = std::string(STRATA_SOURCE_DIR) + "/../shared/data/trajectories/";
+  if (!std::ifstream(data + "freiburg1_xyz-groundtruth.txt"))
+    GTEST_SKIP() << "shared data not found: " << data;
   const auto r =
       Strata("eval ape --json --align se3 --ref " + data + "freiburg1_xyz-groundtruth.txt --est " +
              data + "freiburg1_xyz-rgbdslam.txt");
@@ -100,20 +119,6 @@ TEST_F(Cli, EvalApeMatchesEvoOnFreiburgXyz) {
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["n"].get<int>(), 785);
   EXPECT_NEAR(j["rmse"].get<double>(), 0.013470089, 1e-6);  // expected-ape.json, se3
-  for (const char* cmd :
-       {"eval --help", "eval ape --help", "eval rpe --help", "calibrate --help"}) {
-    const auto h = Strata(cmd);
-    EXPECT_EQ(h.exit_code, 0) << cmd;
-    EXPECT_NE(h.out.find("Usage"), std::string::npos) << cmd << ": " << h.out;
-  }
-  EXPECT_EQ(Strata("eval ape --align sim4 --ref " + data + "freiburg1_xyz-groundtruth.txt --est " +
-                   data + "freiburg1_xyz-rgbdslam.txt")
-                .exit_code,
-            2);
-  std::ofstream(Path("bad.tum")) << "# t x y z qx qy qz qw\n1 0 0 0 0 0 0 1\n2 0 0 zero 0 0 0 1\n";
-  const auto bad = Strata("eval ape --ref " + Path("bad.tum") + " --est " + Path("bad.tum"));
-  EXPECT_EQ(bad.exit_code, 1);
-  EXPECT_NE(bad.out.find(Path("bad.tum") + ":3"), std::string::npos) << bad.out;
 }
 
 }  // namespace

@@ -43,8 +43,9 @@ EvalTrajectory Wiggle(size_t n = 200) {
 }
 
 TEST(Evaluation, ApeOfFreiburgXyzMatchesEvo) {
+  // ../shared/data beside the project root (see its README); skipped where absent.
   std::ifstream in(kData + "expected-ape.json");
-  ASSERT_TRUE(in) << kData;
+  if (!in) GTEST_SKIP() << "shared data not found: " << kData;
   const auto expected = nlohmann::json::parse(in);
   const auto ref = strata::ingest::ReadEvalTrajectory(kData + "freiburg1_xyz-groundtruth.txt",
                                                       strata::ingest::TrajectoryFormat::kTum);

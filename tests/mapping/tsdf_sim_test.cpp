@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "integrate_log.h"
 #include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/scan_prep.h"
@@ -18,32 +19,6 @@ namespace strata::mapping {
 namespace {
 
 namespace fs = std::filesystem;
-
-/// Integrates every multibeam ping of `log` at its true pose, 50 pings per batch.
-void IntegrateLog(const fs::path& log, const ingest::PoseTrajectory& traj, TsdfVolume& volume) {
-  auto reader = ingest::LogReader::Open(log.string());
-  ASSERT_TRUE(reader.ok());
-  ingest::ScanPreparer prep((*reader)->header());
-  std::vector<ingest::PreparedScan> batch;
-  auto flush = [&] {
-    std::vector<ScanView> views;
-    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, 1.0f});
-    volume.IntegrateRays(views);
-    batch.clear();
-  };
-  proto::LogRecord r;
-  while (*(*reader)->Next(r)) {
-    if (r.has_sound_speed_profile()) {
-      ASSERT_TRUE(prep.UseProfile(r.sound_speed_profile()).ok());
-    }
-    if (!r.has_multibeam()) continue;
-    const auto pose = traj.At(r.t());
-    if (!pose) continue;
-    batch.push_back(prep.Prepare(r, *pose));
-    if (batch.size() == 50) flush();
-  }
-  flush();
-}
 
 fs::path Dir(const std::string& name) {
   return fs::temp_directory_path() / ("strata-tsdf-" + std::to_string(getpid())) / name;

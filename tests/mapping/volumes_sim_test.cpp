@@ -10,6 +10,7 @@
 #include <gdal.h>
 #include <ogr_srs_api.h>
 
+#include "integrate_log.h"
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/pose_trajectory.h"
 #include "strata/ingest/scan_prep.h"
@@ -24,31 +25,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-void Integrate(const fs::path& log, const ingest::PoseTrajectory& traj, TsdfVolume& volume) {
-  auto reader = ingest::LogReader::Open(log.string());
-  ASSERT_TRUE(reader.ok());
-  ingest::ScanPreparer prep((*reader)->header());
-  std::vector<ingest::PreparedScan> batch;
-  auto flush = [&] {
-    std::vector<ScanView> views;
-    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, 1.0f});
-    volume.IntegrateRays(views);
-    batch.clear();
-  };
-  proto::LogRecord r;
-  while (*(*reader)->Next(r)) {
-    if (r.has_sound_speed_profile()) {
-      ASSERT_TRUE(prep.UseProfile(r.sound_speed_profile()).ok());
-    }
-    if (!r.has_multibeam()) continue;
-    const auto pose = traj.At(r.t());
-    if (!pose) continue;
-    batch.push_back(prep.Prepare(r, *pose));
-    if (batch.size() == 100) flush();
-  }
-  flush();
-}
-
 TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
   const fs::path dir = fs::temp_directory_path() / ("strata-vol-" + std::to_string(getpid()));
   sim::SimConfig c;
@@ -62,9 +38,9 @@ TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
   TsdfVolume volume;
   // The site surveyed three times before the dig (heavy surfaces, as in a mine surveyed
   // every week), once after it.
-  for (int pass = 0; pass < 3; ++pass) Integrate(dir / "survey_1.slog", *traj, volume);
+  for (int pass = 0; pass < 3; ++pass) IntegrateLog(dir / "survey_1.slog", *traj, volume);
   Heightmap a = ProductSurface(volume);
-  Integrate(dir / "survey_2.slog", *traj, volume);
+  IntegrateLog(dir / "survey_2.slog", *traj, volume);
   Heightmap b = ProductSurface(volume);
   const VolumeReport r = ComputeVolumes(a, b);
   // The truth over the same cells, and over every cell of the dig.
@@ -119,7 +95,7 @@ TEST(DemSim, ExportedCogMatchesTheTrueTerrain) {
   auto terrain = sim::ReadTerrainLocal((dir / "truth/terrain_local.tif").string());
   ASSERT_TRUE(traj.ok() && terrain.ok());
   TsdfVolume volume;
-  Integrate(dir / "survey.slog", *traj, volume);
+  IntegrateLog(dir / "survey.slog", *traj, volume);
   const SiteFrame frame({c.origin_lat_deg, c.origin_lon_deg, c.origin_h_m});
   const std::string cog = (dir / "site.tif").string();
   auto ex = ExportDemCog(ProductSurface(volume), frame, "EPSG:32629", "origin height", cog);
