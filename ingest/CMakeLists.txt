@@ -7,6 +7,7 @@ add_library(strata_ingest STATIC
   src/evaluation.cpp
   src/ingest_log.cpp
   src/localizer.cpp
+  src/localizer_output.cpp
   src/pose_trajectory.cpp
   src/scan_prep.cpp
   src/sound_speed.cpp)

@@ -4,13 +4,9 @@
 #include <algorithm>
 #include <array>
 #include <boost/math/distributions/chi_squared.hpp>
-#include <charconv>
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <nlohmann/json.hpp>
 #include <optional>
 
 #include "strata/ingest/log_reader.h"
@@ -18,77 +14,14 @@
 #include "strata/mapping/frames.h"
 #include "strata/mapping/site_frame.h"
 
+#include "eskf.h"
+
 namespace strata::ingest {
 namespace {
 
-using Vec3 = Eigen::Vector3d;
-using Mat3 = Eigen::Matrix3d;
-using Quat = Eigen::Quaterniond;
-using Vec15 = Eigen::Matrix<double, 15, 1>;
-using Mat15 = Eigen::Matrix<double, 15, 15>;
-// Error-state layout.
-constexpr int kP = 0, kV = 3, kTh = 6, kBa = 9, kBg = 12;
-
-Mat3 Skew(const Vec3& v) {
-  Mat3 m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-Quat ExpQ(const Vec3& th) {
-  const double a = th.norm();
-  if (a < 1e-12) return Quat(1, 0.5 * th.x(), 0.5 * th.y(), 0.5 * th.z()).normalized();
-  return Quat(Eigen::AngleAxisd(a, th / a));
-}
-
-Vec3 LogQ(Quat q) {
-  if (q.w() < 0) q.coeffs() = -q.coeffs();
-  const Vec3 v = q.vec();
-  const double s = v.norm();
-  if (s < 1e-12) return 2 * v;
-  return 2 * std::atan2(s, q.w()) * v / s;
-}
-
-double WrapPi(double a) { return std::remainder(a, 2 * M_PI); }
+using namespace eskf;  // NOLINT(google-build-using-namespace): the filter core, internal
 
 Vec3 ToVec(const proto::Vector3& v) { return {v.x(), v.y(), v.z()}; }
-
-/// Nominal state: NED position and velocity, attitude body (FRD) -> NED, biases.
-struct Nominal {
-  Vec3 p = Vec3::Zero(), v = Vec3::Zero();
-  Quat q = Quat::Identity();
-  Vec3 ba = Vec3::Zero(), bg = Vec3::Zero();
-};
-
-Nominal Plus(const Nominal& x, const Vec15& d) {
-  Nominal y = x;
-  y.p += d.segment<3>(kP);
-  y.v += d.segment<3>(kV);
-  y.q = (x.q * ExpQ(d.segment<3>(kTh))).normalized();
-  y.ba += d.segment<3>(kBa);
-  y.bg += d.segment<3>(kBg);
-  return y;
-}
-
-/// a (-) b in the error-state coordinates of b.
-Vec15 Minus(const Nominal& a, const Nominal& b) {
-  Vec15 d;
-  d.segment<3>(kP) = a.p - b.p;
-  d.segment<3>(kV) = a.v - b.v;
-  d.segment<3>(kTh) = LogQ(b.q.conjugate() * a.q);
-  d.segment<3>(kBa) = a.ba - b.ba;
-  d.segment<3>(kBg) = a.bg - b.bg;
-  return d;
-}
-
-/// Heading (yaw) of a body -> NED rotation and its derivative with respect to a local
-/// (body-frame) rotation error.
-double Yaw(const Mat3& r) { return std::atan2(r(1, 0), r(0, 0)); }
-Eigen::RowVector3d YawJacobianLocal(const Mat3& r) {
-  const double h = r(0, 0) * r(0, 0) + r(1, 0) * r(1, 0);
-  const Eigen::RowVector3d d_global(-r(2, 0) * r(0, 0) / h, -r(2, 0) * r(1, 0) / h, 1.0);
-  return d_global * r;  // global perturbation = R * local
-}
 
 // ---------------------------------------------------------------- events
 
@@ -128,68 +61,6 @@ Mat3 Cov3(const proto::Covariance3& c, double floor_sigma) {
   for (int i = 0; i < 3; ++i) m(i, i) = std::max(m(i, i), 0.0) + floor_sigma * floor_sigma;
   return m;
 }
-
-// ---------------------------------------------------------------- filter
-
-class Eskf {
- public:
-  Nominal x;
-  Mat15 P = Mat15::Identity();
-  Mat15 phi = Mat15::Identity();  // accumulated since the last node
-  bool propagated = false;
-  Vec3 g_ned{0, 0, 9.8};
-  double q_acc = 0, q_gyro = 0, q_ba = 0, q_bg = 0;  // spectral densities
-
-  /// One IMU step of dt with mean rate w_m and mean specific force f_m.
-  void Propagate(double dt, const Vec3& w_m, const Vec3& f_m) {
-    if (dt <= 0) return;
-    const Vec3 w = w_m - x.bg, f = f_m - x.ba;
-    const Mat3 r_mid = (x.q * ExpQ(0.5 * dt * w)).toRotationMatrix();
-    const Vec3 a = r_mid * f + g_ned;
-    x.p += x.v * dt + 0.5 * a * dt * dt;
-    x.v += a * dt;
-    x.q = (x.q * ExpQ(w * dt)).normalized();
-    // Phi = I + F dt, F's non-zero blocks: dp/dv = I; dv/dth = -R [f]x; dv/dba = -R;
-    // dth/dth = -[w]x; dth/dbg = -I.
-    const Mat3 A = -r_mid * Skew(f) * dt, B = -r_mid * dt, W = -Skew(w) * dt;
-    auto left = [&](const Mat15& m) {
-      Mat15 o = m;
-      o.middleRows<3>(kP) += dt * m.middleRows<3>(kV);
-      o.middleRows<3>(kV) += A * m.middleRows<3>(kTh) + B * m.middleRows<3>(kBa);
-      o.middleRows<3>(kTh) += W * m.middleRows<3>(kTh) - dt * m.middleRows<3>(kBg);
-      return o;
-    };
-    const Mat15 m = left(P);
-    P = left(m.transpose());
-    for (int i = 0; i < 3; ++i) {
-      P(kV + i, kV + i) += q_acc * dt;
-      P(kTh + i, kTh + i) += q_gyro * dt;
-      P(kBa + i, kBa + i) += q_ba * dt;
-      P(kBg + i, kBg + i) += q_bg * dt;
-    }
-    phi = left(phi);
-    propagated = true;
-  }
-
-  /// Gated update with residual r = z - h(x). Returns the NIS, or a negative value
-  /// (minus the NIS) if the gate refused it.
-  template <int M>
-  double Update(const Eigen::Matrix<double, M, 1>& r, const Eigen::Matrix<double, M, 15>& H,
-                const Eigen::Matrix<double, M, M>& R, double gate) {
-    const Eigen::Matrix<double, 15, M> PHt = P * H.transpose();
-    const Eigen::Matrix<double, M, M> S = H * PHt + R;
-    const Eigen::Matrix<double, M, M> S_inv = S.inverse();  // closed form for M <= 3
-    const double nis = r.dot(S_inv * r);
-    if (!std::isfinite(nis) || !(nis <= gate)) return -std::max(std::fabs(nis), 1e-300);
-    const Eigen::Matrix<double, 15, M> K = PHt * S_inv;
-    const Vec15 dx = K * r;
-    const Mat15 IKH = Mat15::Identity() - K * H;
-    P = IKH * P * IKH.transpose() + K * R * K.transpose();  // Joseph form
-    P = 0.5 * (P + P.transpose()).eval();
-    x = Plus(x, dx);
-    return nis;
-  }
-};
 
 struct Node {
   double t = 0;
@@ -260,117 +131,6 @@ struct Stats {
 };
 
 }  // namespace
-
-// ---------------------------------------------------------------- result helpers
-
-bool LocalizationResult::At(double t_s, PoseWithCov& out) const {
-  if (nodes.empty() || t_s < nodes.front().t || t_s > nodes.back().t) return false;
-  auto it = std::lower_bound(nodes.begin(), nodes.end(), t_s,
-                             [](const PoseWithCov& n, double t) { return n.t < t; });
-  if (it == nodes.begin() || it->t == t_s) {
-    out = *it;
-    out.t = t_s;
-    return true;
-  }
-  const PoseWithCov& b = *it;
-  const PoseWithCov& a = *(it - 1);
-  const double u = (t_s - a.t) / (b.t - a.t);
-  out.t = t_s;
-  out.pose.p_map = (1 - u) * a.pose.p_map + u * b.pose.p_map;
-  out.pose.q_map_body = a.pose.q_map_body.slerp(u, b.pose.q_map_body).normalized();
-  out.cov = (1 - u) * a.cov + u * b.cov;
-  return true;
-}
-
-PoseTrajectory LocalizationResult::Trajectory() const {
-  std::vector<double> t;
-  std::vector<Pose> p;
-  for (const PoseWithCov& n : nodes) {
-    if (!t.empty() && n.t <= t.back()) continue;
-    t.push_back(n.t);
-    p.push_back(n.pose);
-  }
-  return PoseTrajectory(std::move(t), std::move(p));
-}
-
-Result<void> WritePosesTum(const std::vector<PoseWithCov>& poses, const std::string& tum_path,
-                           const std::string& cov_path) {
-  std::ofstream tum(tum_path);
-  if (!tum) return MakeError(ErrorCode::kIo, "cannot write " + tum_path);
-  std::ofstream cov;
-  if (!cov_path.empty()) {
-    cov.open(cov_path);
-    if (!cov) return MakeError(ErrorCode::kIo, "cannot write " + cov_path);
-  }
-  char line[1024];
-  for (const PoseWithCov& p : poses) {
-    const auto& q = p.pose.q_map_body;
-    std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.t,
-                  p.pose.p_map.x(), p.pose.p_map.y(), p.pose.p_map.z(), q.x(), q.y(), q.z(), q.w());
-    tum << line;
-    if (cov.is_open()) {
-      // to_chars: the sidecar has 36 numbers a line; printf would dominate the run.
-      char* w = line + std::snprintf(line, sizeof line, "{\"t\":%.6f,\"cov\":[", p.t);
-      for (int i = 0; i < 36; ++i) {
-        if (i) *w++ = ',';
-        w = std::to_chars(w, line + sizeof line - 4, p.cov(i / 6, i % 6),
-                          std::chars_format::scientific, 6)
-                .ptr;
-      }
-      std::memcpy(w, "]}\n", 3);
-      cov.write(line, w + 3 - line);
-    }
-  }
-  tum.close();
-  if (!tum) return MakeError(ErrorCode::kIo, "write failed: " + tum_path);
-  if (cov.is_open()) {
-    cov.close();
-    if (!cov) return MakeError(ErrorCode::kIo, "write failed: " + cov_path);
-  }
-  return {};
-}
-
-std::string ReportJson(const LocalizerReport& r) {
-  using nlohmann::json;
-  auto vec = [](const Eigen::VectorXd& v) {
-    json a = json::array();
-    for (int i = 0; i < v.size(); ++i) a.push_back(v(i));
-    return a;
-  };
-  json j;
-  j["span_s"] = {r.t0, r.t1};
-  j["imu_samples"] = r.imu_samples;
-  j["imu_gaps"] = r.imu_gaps;
-  j["out_of_order_records"] = r.out_of_order;
-  j["initialization"] = {{"roll_deg", r.init_roll_rad * 180 / M_PI},
-                         {"pitch_deg", r.init_pitch_rad * 180 / M_PI},
-                         {"heading_deg", r.init_heading_rad * 180 / M_PI},
-                         {"heading_source", r.heading_source},
-                         {"hard_iron_ut", vec(r.hard_iron_ut)},
-                         {"declination_deg", r.declination_rad * 180 / M_PI}};
-  j["environment"] = {{"gravity_mps2", r.gravity_mps2},
-                      {"water_density_kgpm3", r.water_density_kgpm3}};
-  j["final_bias"] = {{"accel_mps2", vec(r.accel_bias_mps2)},
-                     {"gyro_deg_per_h", vec(r.gyro_bias_radps * 180 / M_PI * 3600)}};
-  j["smoothed"] = r.smoothed;
-  j["nodes"] = r.nodes;
-  j["seconds"] = r.seconds;
-  json s = json::object();
-  for (const auto& [name, rep] : r.sensors) {
-    json g = json::array();
-    for (const auto& [a, b] : rep.gaps) g.push_back({a, b});
-    s[name] = {{"records", rep.records},
-               {"accepted", rep.accepted},
-               {"rejected", rep.rejected},
-               {"unusable", rep.unusable},
-               {"dof", rep.dof},
-               {"nis_mean", rep.nis_mean},
-               {"innovation_rms", vec(rep.innovation_rms)},
-               {"gaps_s", g}};
-  }
-  j["sensors"] = s;
-  return j.dump(2);
-}
 
 // ---------------------------------------------------------------- the run
 
