@@ -42,6 +42,25 @@ for e in est:
 print("rmse %.4f m (n %d)" % (math.sqrt(s / n), n))
 PY
 )"
+echo "  position NEES:     $(python3 - "$T" "$dir/h" <<'PY'
+import json, sys, bisect
+ref = [list(map(float, l.split())) for l in open(sys.argv[1]) if l.strip() and not l.startswith('#')]
+est = [list(map(float, l.split())) for l in open(sys.argv[2] + '.tum')]
+cov = [json.loads(l)['cov'] for l in open(sys.argv[2] + '.cov.jsonl')]
+rt = [r[0] for r in ref]; s = n = 0
+def solve3(P, d):  # d^T P^-1 d by Cramer's rule
+    a, b, c, e, f, g, h, i, k = P
+    det = a*(f*k-g*i) - b*(e*k-g*h) + c*(e*i-f*h)
+    inv = [(f*k-g*i), -(b*k-c*i), (b*g-c*f), -(e*k-g*h), (a*k-c*h), -(a*g-c*e), (e*i-f*h), -(a*i-b*h), (a*f-b*e)]
+    return sum(d[r] * inv[3*r+q] * d[q] for r in range(3) for q in range(3)) / det
+for e, C in zip(est, cov):
+    i = bisect.bisect_left(rt, e[0] - 0.005)
+    if i < len(rt) and abs(rt[i] - e[0]) < 0.01:
+        d = [e[k] - ref[i][k] for k in (1, 2, 3)]
+        s += solve3([C[0], C[1], C[2], C[6], C[7], C[8], C[12], C[13], C[14]], d); n += 1
+print("mean %.2f (3 expected; n %d)" % (s / n, n))
+PY
+)"
 "$S" localize "$dir/hrov/survey.slog" --out "$dir/hf.tum" --no-smooth >/dev/null
 echo "  forward filter:    $(ape "$T" "$dir/hf.tum")"
 
