@@ -7,6 +7,7 @@ add_executable(strata
   cmd_store.cpp
   cmd_eval.cpp
   cmd_localize.cpp
-  cmd_export.cpp)
-target_link_libraries(strata PRIVATE strata::ingest strata::log strata::mapping strata::sim
+  cmd_export.cpp
+  cmd_serve.cpp)
+target_link_libraries(strata PRIVATE strata::server strata::ingest strata::log strata::mapping strata::sim
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)

@@ -41,5 +41,7 @@ void RegisterLocalizeCommand(CLI::App& app);
 void RegisterStoreCommands(CLI::App& app);
 /// `strata eval ape|rpe`, `strata calibrate`.
 void RegisterEvalCommands(CLI::App& app);
+/// `strata serve`, `strata token add`.
+void RegisterServeCommands(CLI::App& app);
 
 }  // namespace strata::apps

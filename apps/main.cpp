@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   strata::apps::RegisterEvalCommands(app);
   strata::apps::RegisterLocalizeCommand(app);
   strata::apps::RegisterExportCommands(app);
+  strata::apps::RegisterServeCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -10,12 +10,15 @@ add_library(strata_mapping STATIC
   src/signing.cpp
   src/version.cpp
   src/sqlite_store.cpp
+  src/sqlite_tiles.cpp
+  src/products.cpp
+  src/dem_tile_pack.cpp
   src/verify.cpp
   src/tiles.cpp
   src/dem_tile.cpp
   src/dem_pyramid.cpp
   src/volumes.cpp
-  src/dem_export.cpp)
+  src/dem_export.cpp
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping

@@ -1,6 +1,41 @@
-# strata::server — Boost.Beast HTTP + WebSocket. Beast stays inside a few server .cpp files.
-add_library(strata_server INTERFACE)
-add_library(strata::server ALIAS strata_server)
-target_include_directories(strata_server INTERFACE include)
-target_link_libraries(strata_server INTERFACE strata::mapping strata::proto Boost::headers Boost::system
-  OpenSSL::SSL Threads::Threads)
+# strata::server_core — the socket-free pieces of the server: request-target and tile
+# path parsing, token auth and tickets, Prometheus metrics, WebSocket messages. No Beast
+# and no OpenVDB, so the fuzz build (STRATA_FUZZ, tests/fuzz) can build it too.
+if(NOT TARGET strata_base)
+  add_subdirectory(${PROJECT_SOURCE_DIR}/mapping/base ${CMAKE_BINARY_DIR}/mapping/base)
+endif()
+if(NOT TARGET nlohmann_json::nlohmann_json)
+  find_package(nlohmann_json 3.11 REQUIRED)
+endif()
+# Tile math only (mapping/src/tiles.cpp needs nothing but the standard library).
+add_library(strata_tiles STATIC ${PROJECT_SOURCE_DIR}/mapping/src/tiles.cpp)
+add_library(strata::tiles ALIAS strata_tiles)
+target_include_directories(strata_tiles PUBLIC ${PROJECT_SOURCE_DIR}/mapping/include)
+target_link_libraries(strata_tiles PRIVATE strata_warnings)
+
+add_library(strata_server_core STATIC
+  src/request_target.cpp
+  src/auth.cpp
+  src/metrics.cpp
+  src/subscription.cpp)
+add_library(strata::server_core ALIAS strata_server_core)
+target_include_directories(strata_server_core PUBLIC include)
+target_link_libraries(strata_server_core
+  PUBLIC strata::base strata::tiles
+  PRIVATE OpenSSL::Crypto nlohmann_json::nlohmann_json strata_warnings)
+
+# strata::server — the tile service, the request handler and the Boost.Beast HTTP +
+# WebSocket server. Beast stays inside http_server.cpp.
+if(NOT STRATA_FUZZ)
+  add_library(strata_server STATIC
+    src/tile_service.cpp
+    src/handler.cpp
+    src/server_state.cpp
+    src/http_server.cpp)
+  add_library(strata::server ALIAS strata_server)
+  target_include_directories(strata_server PUBLIC include)
+  target_link_libraries(strata_server
+    PUBLIC strata::server_core strata::mapping
+    PRIVATE strata::ingest Boost::headers Boost::system OpenSSL::SSL Threads::Threads ZLIB::ZLIB
+            nlohmann_json::nlohmann_json strata_warnings)
+endif()

@@ -11,7 +11,7 @@ endfunction()
 strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)
 strata_test(ingest_sim_test SOURCES ingest/scan_prep_test.cpp LIBS strata::ingest strata::sim)
 strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp mapping/store_test.cpp
-  LIBS strata::mapping SQLite::SQLite3)
+  mapping/products_store_test.cpp LIBS strata::mapping SQLite::SQLite3)
 strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
   LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer
        GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB Boost::headers Threads::Threads
@@ -38,3 +38,8 @@ strata_test(products_test SOURCES mapping/tiles_test.cpp mapping/dem_tile_test.c
   mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp LIBS strata::mapping GDAL::GDAL)
 strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
   LIBS strata::mapping strata::ingest strata::sim GDAL::GDAL)
+strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_test.cpp
+  server/metrics_test.cpp server/subscription_test.cpp
+  LIBS strata::server_core nlohmann_json::nlohmann_json)
+strata_test(server_test SOURCES server/handler_test.cpp
+  LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)

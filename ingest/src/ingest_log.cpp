@@ -6,6 +6,7 @@
 
 #include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
+#include "strata/mapping/products.h"
 #include "strata/mapping/store.h"
 
 namespace strata::ingest {
@@ -142,6 +143,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   auto all = (*store)->Versions();
   if (!all) return all.error();
   mapping::TsdfVolume volume((*store)->site().tsdf);
+  const auto& site = (*store)->site();
+  const mapping::SiteFrame frame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m});
   if (!all->empty()) {
     if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
   }
@@ -182,7 +185,11 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     v.pings = v_scans;
     v.points = prep.stats().kept - v_prep_start.kept;
     v.rejected = (prep.stats().beams - v_prep_start.beams) - v.points;
-    auto c = (*store)->Commit(v, volume, volume.TakeChanges());
+    // The version's product tiles commit with it (products.h).
+    const mapping::ChangeSet changes = volume.TakeChanges();
+    auto rows = mapping::UpdateProducts(volume, changes, frame, **store);
+    if (!rows) return rows.error();
+    auto c = (*store)->Commit(v, volume, changes, std::move(*rows));
     if (!c) return c.error();
     out.versions.push_back(c->id);
     v_scans = 0;

@@ -45,8 +45,9 @@ bool SampleSurface(const Heightmap& h, double x_m, double y_m, float& z_m, float
   return true;
 }
 
-Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config) {
-  Heightmap h = ExtractTopSurface(volume, config.min_weight);
+Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config,
+                         const openvdb::CoordBBox* region) {
+  Heightmap h = ExtractTopSurface(volume, config.min_weight, region);
   DropIsolatedCells(h);
   FillSmallHoles(h);
   return h;

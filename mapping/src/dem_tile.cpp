@@ -178,19 +178,30 @@ Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding) {
     }
   }
 
+  auto png = EncodePng(rgb, n, n, 3);
+  if (!png) return MakeError(png.error().code, "tile " + tile.id.ToString() + ": " + png.error().message);
+  return png;
+}
+
+Result<std::string> EncodePng(const std::vector<uint8_t>& pixels, int width, int height,
+                              int bands) {
+  if (width <= 0 || height <= 0 || (bands != 3 && bands != 4) ||
+      pixels.size() != static_cast<size_t>(width) * height * bands)
+    return MakeError(ErrorCode::kInvalidArgument, "PNG: pixels are not width x height x bands");
   EnsureGdal();
   CPLErrorReset();
   GDALDriverH mem_driver = GDALGetDriverByName("MEM");
   GDALDriverH png_driver = GDALGetDriverByName("PNG");
   if (!mem_driver || !png_driver) return GdalError("MEM or PNG driver missing");
-  Dataset mem(GDALCreate(mem_driver, "", n, n, 3, GDT_Byte, nullptr));
+  Dataset mem(GDALCreate(mem_driver, "", width, height, bands, GDT_Byte, nullptr));
   if (!mem) return GdalError("cannot create a MEM dataset");
-  // Pixel-interleaved buffer: pixel stride 3, line stride 3n, band stride 1.
-  if (GDALDatasetRasterIO(mem.get(), GF_Write, 0, 0, n, n, rgb.data(), n, n, GDT_Byte, 3, nullptr,
-                          3, 3 * n, 1) != CE_None) {
-    return GdalError("cannot write the RGB cells");
+  // Pixel-interleaved buffer: pixel stride `bands`, line stride bands * width, band stride 1.
+  if (GDALDatasetRasterIO(mem.get(), GF_Write, 0, 0, width, height,
+                          const_cast<uint8_t*>(pixels.data()), width, height, GDT_Byte, bands,
+                          nullptr, bands, bands * width, 1) != CE_None) {
+    return GdalError("cannot write the pixels");
   }
-  for (int b = 1; b <= 3; ++b) {
+  for (int b = 1; b <= bands; ++b) {
     GDALSetRasterColorInterpretation(GDALGetRasterBand(mem.get(), b),
                                      static_cast<GDALColorInterp>(GCI_RedBand + b - 1));
   }
@@ -198,7 +209,7 @@ Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding) {
   Dataset png(
       GDALCreateCopy(png_driver, path.c_str(), mem.get(), FALSE, nullptr, nullptr, nullptr));
   if (!png) {
-    Error e = GdalError("PNG encoding of tile " + tile.id.ToString() + " failed");
+    Error e = GdalError("PNG encoding failed");
     VSIUnlink(path.c_str());
     return e;
   }

@@ -15,6 +15,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include "sqlite_tiles.h"
+#include "sqlite_util.h"
 #include "strata/mapping/leaf_codec.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
@@ -25,7 +27,8 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-constexpr int kSchemaVersion = 1;
+/// 1: versions, deltas, checkpoints. 2: tile rows (sqlite_tiles.h), added on open.
+constexpr int kSchemaVersion = 2;
 
 const char* kSchema = R"sql(
 CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -42,18 +45,6 @@ CREATE TABLE deltas(version INTEGER NOT NULL, x INTEGER NOT NULL, y INTEGER NOT 
 CREATE TABLE checkpoints(version INTEGER NOT NULL, x INTEGER NOT NULL, y INTEGER NOT NULL,
   z INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY(version, x, y, z));
 )sql";
-
-Error SqlError(sqlite3* db, const std::string& what) {
-  return MakeError(ErrorCode::kIo, what + ": " + sqlite3_errmsg(db));
-}
-
-/// A prepared statement, finalized on scope exit.
-struct Stmt {
-  sqlite3_stmt* s = nullptr;
-  Stmt(sqlite3* db, const char* sql) { sqlite3_prepare_v2(db, sql, -1, &s, nullptr); }
-  ~Stmt() { sqlite3_finalize(s); }
-  explicit operator bool() const { return s != nullptr; }
-};
 
 json SiteJson(const SiteSettings& s) {
   return {{"name", s.name},
@@ -115,8 +106,25 @@ class SqliteStore final : public Store {
     return Query("SELECT * FROM versions WHERE log_sha256 = ? ORDER BY id", sha);
   }
 
-  Result<VersionRecord> Commit(VersionRecord v, const TsdfVolume& volume,
-                               const ChangeSet& changes) override {
+  Result<int64_t> LatestId() const override {
+    Stmt st(db_, "SELECT max(id) FROM versions");
+    if (!st || sqlite3_step(st.s) != SQLITE_ROW) return SqlError(db_, "latest version");
+    return sqlite3_column_type(st.s, 0) == SQLITE_NULL ? int64_t{0} : sqlite3_column_int64(st.s, 0);
+  }
+
+  Result<std::optional<TileRow>> Tile(const std::string& layer, const TileId& id,
+                                      int64_t version) const override {
+    return sqlite_tiles::Get(db_, layer, id, version);
+  }
+  Result<std::vector<RowInfo>> TilesOfVersion(int64_t version, bool with_data) const override {
+    return sqlite_tiles::OfVersion(db_, version, with_data);
+  }
+  Result<std::optional<TileRange>> TileExtent(const std::string& layer, int z) const override {
+    return sqlite_tiles::Extent(db_, layer, z);
+  }
+
+  Result<VersionRecord> Commit(VersionRecord v, const TsdfVolume& volume, const ChangeSet& changes,
+                               std::vector<TileRow> tiles) override {
     if (!key_) return MakeError(ErrorCode::kConflict, "store opened read-only");
     auto last = Latest();
     if (!last) return last.error();
@@ -127,7 +135,11 @@ class SqliteStore final : public Store {
     const std::vector<std::string> records = EncodeLeaves(volume, changes.leaves);
     v.leaves = records.size();
     v.delta_hash = DeltaHash(records);
-    v.tiles_hash = Digest{};  // no tile rows yet (products issue)
+    for (auto& t : tiles) {
+      t.version = v.id;
+      t.hash = Sha256(t.data.data(), t.data.size());
+    }
+    v.tiles_hash = TilesHash(tiles);
     if (!changes.bbox.empty()) {
       const auto& b = changes.bbox;
       v.bbox = {b.min().x(), b.min().y(), b.min().z(), b.max().x(), b.max().y(), b.max().z()};
@@ -173,6 +185,7 @@ class SqliteStore final : public Store {
       if (sqlite3_step(st.s) != SQLITE_DONE) return fail("insert version " + std::to_string(v.id));
     }
     if (auto r = InsertLeaves("deltas", v.id, records); !r) return fail(r.error().message);
+    if (auto r = sqlite_tiles::Insert(db_, v.id, tiles); !r) return fail(r.error().message);
     if (site_.checkpoint_every > 0 && v.id % site_.checkpoint_every == 0) {
       // In chunks: a whole bejanca checkpoint as records would be ~700 MB at once.
       const std::vector<openvdb::Coord> all = volume.AllLeaves();
@@ -455,7 +468,7 @@ Result<std::unique_ptr<Store>> CreateSqliteStore(const std::string& dir_s,
     return db.error();
   }
   const std::string pub = key.PublicPem();
-  std::string sql = std::string("BEGIN;") + kSchema;
+  std::string sql = std::string("BEGIN;") + kSchema + sqlite_tiles::kSchema;
   char* err = nullptr;
   bool ok = sqlite3_exec(*db, sql.c_str(), nullptr, nullptr, &err) == SQLITE_OK;
   {
@@ -517,6 +530,20 @@ Result<std::unique_ptr<Store>> OpenSqliteStore(const std::string& dir_s, OpenMod
     return fail(MakeError(ErrorCode::kUnsupported, "store schema version " + *schema +
                                                        " is newer than this software's " +
                                                        std::to_string(kSchemaVersion)));
+  }
+  if (std::stoi(*schema) < kSchemaVersion && mode == OpenMode::kWrite) {
+    // Migration 1 -> 2: the tile rows' table; versions before it have no rows.
+    const std::string sql = std::string("BEGIN;") + sqlite_tiles::kSchema +
+                            "UPDATE meta SET value = '" + std::to_string(kSchemaVersion) +
+                            "' WHERE key = 'schema_version'; COMMIT;";
+    if (sqlite3_exec(*db, sql.c_str(), nullptr, nullptr, nullptr) != SQLITE_OK) {
+      Error e = SqlError(*db, "migrate the store to schema version 2");
+      sqlite3_exec(*db, "ROLLBACK", nullptr, nullptr, nullptr);
+      return fail(e);
+    }
+  } else if (std::stoi(*schema) < kSchemaVersion) {
+    // A reader of an old store sees no tile rows (the table exists from here on).
+    sqlite3_exec(*db, sqlite_tiles::kSchema, nullptr, nullptr, nullptr);
   }
   auto site = MetaValue(*db, "site");
   auto pub = MetaValue(*db, "public_key");

@@ -28,6 +28,17 @@ VerifyReport VerifyStore(const Store& store, const SiteKey& key) {
     }
     if (DeltaHash(*records) != v.delta_hash)
       return fail(v.id, "delta hash does not match the stored leaves");
+    auto tiles = store.TilesOfVersion(v.id, true);
+    if (!tiles) return fail(v.id, tiles.error().message);
+    std::vector<TileRow> rows;
+    for (auto& t : *tiles) {
+      if (Sha256(t.row.data.data(), t.row.data.size()) != t.row.hash)
+        return fail(v.id,
+                    "tile " + t.row.layer + " " + t.row.id.ToString() + " does not match its hash");
+      rows.push_back(std::move(t.row));
+    }
+    if (TilesHash(std::move(rows)) != v.tiles_hash)
+      return fail(v.id, "tiles hash does not match the stored tile rows");
     if (ComputeVersionHash(parent_hash, v) != v.hash)
       return fail(v.id, "version hash does not match its content");
     if (!key.Verify(std::string(v.hash.begin(), v.hash.end()), v.signature)) {

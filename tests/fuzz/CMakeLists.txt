@@ -2,3 +2,15 @@
 add_executable(fuzz_log_reader log_reader_fuzz.cpp)
 target_link_libraries(fuzz_log_reader PRIVATE strata::log)
 target_link_options(fuzz_log_reader PRIVATE -fsanitize=fuzzer)
+
+# The server's socket-free parsers (strata::server_core: no Beast, no OpenVDB).
+find_package(nlohmann_json 3.11 REQUIRED)
+if(NOT TARGET strata_server_core)
+  add_subdirectory(${PROJECT_SOURCE_DIR}/server ${CMAKE_BINARY_DIR}/server)
+endif()
+add_executable(fuzz_request_target request_target_fuzz.cpp)
+target_link_libraries(fuzz_request_target PRIVATE strata::server_core)
+target_link_options(fuzz_request_target PRIVATE -fsanitize=fuzzer)
+add_executable(fuzz_subscribe subscribe_fuzz.cpp)
+target_link_libraries(fuzz_subscribe PRIVATE strata::server_core nlohmann_json::nlohmann_json)
+target_link_options(fuzz_subscribe PRIVATE -fsanitize=fuzzer)

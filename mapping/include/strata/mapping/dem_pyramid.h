@@ -43,8 +43,10 @@ SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, doub
                           double y1_m, double voxel_m, int tile_px = 256);
 
 /// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
-/// one-cell gaps filled (heightmap.h).
-Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config = {});
+/// one-cell gaps filled (heightmap.h). With `region`, only its columns (index space);
+/// cells more than 5 from the region's edge are as they are in the whole surface.
+Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config = {},
+                         const openvdb::CoordBBox* region = nullptr);
 
 /// The surface at a map-frame point: bilinear between the observed cells of the four
 /// around it (renormalized when some are unobserved). False if none is observed.

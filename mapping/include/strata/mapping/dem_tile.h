@@ -49,6 +49,10 @@ void FillFromNeighbours(std::vector<float>& z, int size);
 /// filled from their neighbours (all-unobserved: height 0). Errors: kInvalidArgument (size
 /// <= 0 or z_m not size x size), kInternal (GDAL).
 Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding);
+/// A PNG of 8-bit pixels, interleaved (RGB with 3 bands, RGBA with 4), rows from the top.
+/// Errors: kInvalidArgument (sizes), kInternal (GDAL).
+Result<std::string> EncodePng(const std::vector<uint8_t>& pixels, int width, int height,
+                              int bands);
 /// GeoTIFF of the tile in EPSG:3857 with its geotransform: band 1 elevation, band 2 count,
 /// band 3 uncertainty, float32, deflate. NaN elevations and sigmas are written as -9999, the
 /// dataset's nodata value; the count band holds 0 where unobserved (a GeoTIFF has one nodata
@@ -59,5 +63,14 @@ Result<std::string> EncodeDemGeoTiff(const DemTile& tile);
 /// Raw little-endian float32 elevations, size * size values, NaN where unobserved.
 /// @throw std::invalid_argument if z_m is not size x size.
 std::string EncodeDemF32(const DemTile& tile);
+
+/// The store's row format of a DEM tile (layer "dem"): "SDT1", the size as a 4-byte
+/// little-endian integer, then zlib (deflate) of the three grids z_m, count, sigma_m as
+/// little-endian float32, each byte-plane shuffled (all first bytes, then all second ...),
+/// which halves the size of smooth terrain. Deterministic: the same tile, the same bytes.
+/// @throw std::invalid_argument if the grids are not size x size (size 1..4096).
+std::string PackDemTile(const DemTile& tile);
+/// The tile back from PackDemTile's bytes. Errors: kCorrupt (magic, size, zlib).
+Result<DemTile> UnpackDemTile(const TileId& id, const std::string& bytes);
 
 }  // namespace strata::mapping

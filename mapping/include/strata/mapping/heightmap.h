@@ -24,7 +24,9 @@ struct Heightmap {
 /// Per column, the topmost crossing from D > 0 (in front) to D <= 0 (behind) between two
 /// vertically adjacent voxels that both have weight >= `min_weight`, linearly
 /// interpolated. Low-weight voxels (outliers, eroded surfaces) are ignored.
-Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight);
+/// With `region`, only the columns inside it (index space; its z range is ignored).
+Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
+                            const openvdb::CoordBBox* region = nullptr);
 
 /// Drops cells whose height is more than `max_dev_m` from the median of the observed
 /// cells in the (2 r + 1)^2 window around them, and cells with fewer than 3 observed

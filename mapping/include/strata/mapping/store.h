@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "strata/mapping/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/mapping/version.h"
 #include "strata/result.h"
@@ -29,6 +30,21 @@ struct SiteSettings {
   int checkpoint_every = 10;  ///< a full checkpoint every N versions
 };
 
+/// One product tile as a version wrote it (DESIGN.md section 9): the tile at version N is
+/// the newest row with version <= N.
+struct TileRow {
+  std::string layer;  ///< "dem" (dem_tile.h PackDemTile), "mesh" (GLB)
+  TileId id;
+  int64_t version = 0;  ///< the version that wrote it (set by the store on commit)
+  Digest hash{};        ///< SHA-256 of `data`: the tile's ETag
+  std::string data;     ///< empty: the version removed the tile (nothing observed any more)
+};
+
+/// tiles_hash of a version (version.h): SHA-256 over its rows sorted by (layer, z, x, y),
+/// each as the layer's UTF-8 bytes, one 0 byte, z, x and y as 4-byte little-endian
+/// integers, then the row's 32-byte hash. All zero bytes for a version without rows.
+Digest TilesHash(std::vector<TileRow> rows);
+
 class Store {
  public:
   virtual ~Store() = default;
@@ -41,13 +57,36 @@ class Store {
   /// Commits `meta` (id, parent, delta/tiles hash, hash and signature are filled in) with
   /// the leaves `changes` names, read from `volume`; a checkpoint of every leaf each
   /// checkpoint_every versions. One transaction. Errors: kIo, kConflict (read-only).
+  /// `tiles` are the version's product rows (their hashes are filled in; tiles_hash is
+  /// computed from them).
   virtual Result<VersionRecord> Commit(VersionRecord meta, const TsdfVolume& volume,
-                                       const ChangeSet& changes) = 0;
+                                       const ChangeSet& changes, std::vector<TileRow> tiles) = 0;
+  Result<VersionRecord> Commit(VersionRecord meta, const TsdfVolume& volume,
+                               const ChangeSet& changes) {
+    return Commit(std::move(meta), volume, changes, {});
+  }
+  /// The newest version's id, 0 if none: cheap (one indexed row), for polling.
+  virtual Result<int64_t> LatestId() const = 0;
   /// The grid exactly as it was after committing `version` (0 = empty), into `out`
   /// (which must be empty and have the site's TSDF settings). Errors: kNotFound, kCorrupt.
   virtual Result<void> Reconstruct(int64_t version, TsdfVolume& out) const = 0;
   /// The uncompressed leaf records of a version's delta, sorted (leaf_codec.h).
   virtual Result<std::vector<std::string>> DeltaRecords(int64_t version) const = 0;
+
+  /// The tile of `layer` as of `version`: the newest row with version <= `version`;
+  /// nullopt if there is none or it was removed.
+  virtual Result<std::optional<TileRow>> Tile(const std::string& layer, const TileId& id,
+                                              int64_t version) const = 0;
+  /// The rows `version` wrote, sorted by (layer, z, x, y); `with_data` false leaves `data`
+  /// empty (for change lists), but a removal is then told by `removed`.
+  struct RowInfo {
+    TileRow row;
+    bool removed = false;
+  };
+  virtual Result<std::vector<RowInfo>> TilesOfVersion(int64_t version, bool with_data) const = 0;
+  /// The tiles of `layer` at zoom `z` ever written (any version): their index range,
+  /// nullopt if none. The site's footprint at that zoom.
+  virtual Result<std::optional<TileRange>> TileExtent(const std::string& layer, int z) const = 0;
 };
 
 enum class OpenMode { kRead, kWrite };

@@ -1,5 +1,5 @@
 /// @file verify.h
-/// @brief Re-derives a store's hash chain, every delta hash and every signature.
+/// @brief Re-derives a store's hash chain, every delta and tiles hash and every signature.
 #pragma once
 
 #include <string>
@@ -17,7 +17,8 @@ struct VerifyReport {
 };
 
 /// Checks, version by version: the parent link, the delta hash recomputed from the stored
-/// leaves, the leaf count, the version hash recomputed from the parent's hash and the
+/// leaves, the leaf count, every tile row's content hash and the tiles hash (store.h
+/// TilesHash) recomputed from them, the version hash recomputed from the parent's hash and the
 /// canonical metadata, and the Ed25519 signature with `key` (the site's public key).
 VerifyReport VerifyStore(const Store& store, const SiteKey& key);
 

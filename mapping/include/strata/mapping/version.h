@@ -16,7 +16,8 @@
 ///
 /// in this order, one key per line, text with '\\' -> "\\\\" and newline -> "\\n".
 /// delta_hash is over the version's changed leaves, uncompressed, in sorted order
-/// (leaf_codec.h). The hash is signed with the site's Ed25519 key (signing.h).
+/// (leaf_codec.h); tiles_hash over the version's tile rows (store.h TilesHash). The hash
+/// is signed with the site's Ed25519 key (signing.h).
 #pragma once
 
 #include <array>

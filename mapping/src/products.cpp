@@ -1,0 +1,184 @@
+#include "strata/mapping/products.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+
+namespace strata::mapping {
+namespace {
+
+/// The EPSG:3857 rectangle around map-frame cells [i0, i1] x [j0, j1] (cell edges).
+MercatorRect MercatorOfCells(const SiteFrame& frame, const openvdb::CoordBBox& cells, double vs) {
+  MercatorRect r{INFINITY, INFINITY, -INFINITY, -INFINITY};
+  for (double x : {(cells.min().x() - 0.5) * vs, (cells.max().x() + 0.5) * vs}) {
+    for (double y : {(cells.min().y() - 0.5) * vs, (cells.max().y() + 0.5) * vs}) {
+      const Geodetic g = frame.ToGeodetic({x, y, 0.0});
+      double mx = 0, my = 0;
+      LonLatToMercator(g.lon_deg, g.lat_deg, mx, my);
+      r.x0 = std::min(r.x0, mx), r.y0 = std::min(r.y0, my);
+      r.x1 = std::max(r.x1, mx), r.y1 = std::max(r.y1, my);
+    }
+  }
+  return r;
+}
+
+/// The map-frame cells under an EPSG:3857 rectangle, `margin` more on every side.
+openvdb::CoordBBox CellsOfMercator(const SiteFrame& frame, const MercatorRect& r, double vs,
+                                   int margin, const openvdb::CoordBBox& z_range) {
+  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+  for (double mx : {r.x0, r.x1}) {
+    for (double my : {r.y0, r.y1}) {
+      double lon = 0, lat = 0;
+      MercatorToLonLat(mx, my, lon, lat);
+      const Eigen::Vector3d p = frame.ToEnu({lat, lon, frame.origin().height_m});
+      x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y());
+      x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+    }
+  }
+  return {openvdb::Coord(static_cast<int>(std::floor(x0 / vs)) - margin,
+                         static_cast<int>(std::floor(y0 / vs)) - margin, z_range.min().z()),
+          openvdb::Coord(static_cast<int>(std::ceil(x1 / vs)) + margin,
+                         static_cast<int>(std::ceil(y1 / vs)) + margin, z_range.max().z())};
+}
+
+MercatorRect RectOfRange(const TileRange& t) {
+  const MercatorRect a = TileBounds({t.z, t.x0, t.y1}), b = TileBounds({t.z, t.x1, t.y0});
+  return {a.x0, a.y0, b.x1, b.y1};
+}
+
+/// The rows being made, and the tiles as they will be after this version.
+class DemUpdate {
+ public:
+  DemUpdate(const Store& store, int64_t latest) : store_(store), latest_(latest) {}
+
+  /// Records `tile` as the new state of its id; true if it differs from the store's.
+  Result<bool> Offer(DemTile tile) {
+    const TileId id = tile.id;
+    auto cur = store_.Tile("dem", id, latest_);
+    if (!cur) return cur.error();
+    TileRow row{"dem", id, 0, {}, {}};
+    if (tile.AnyObserved()) row.data = PackDemTile(tile);
+    row.hash = Sha256(row.data.data(), row.data.size());
+    const bool changed = row.data.empty() ? cur->has_value() : !*cur || (*cur)->hash != row.hash;
+    if (changed) rows_.push_back(std::move(row));
+    tiles_[id] = std::move(tile);
+    return changed;
+  }
+
+  /// The tile after this version (nullptr where nothing is observed).
+  Result<const DemTile*> Get(const TileId& id) {
+    auto it = tiles_.find(id);
+    if (it == tiles_.end()) {
+      auto cur = store_.Tile("dem", id, latest_);
+      if (!cur) return cur.error();
+      DemTile t = DemTile::Empty(id, 1);
+      if (*cur) {
+        auto u = DemTileOf(**cur);
+        if (!u) return u.error();
+        t = std::move(*u);
+      }
+      it = tiles_.emplace(id, std::move(t)).first;
+    }
+    return it->second.AnyObserved() ? &it->second : nullptr;
+  }
+
+  std::vector<TileRow> TakeRows() { return std::move(rows_); }
+
+ private:
+  const Store& store_;
+  int64_t latest_;
+  std::map<TileId, DemTile> tiles_;
+  std::vector<TileRow> rows_;
+};
+
+}  // namespace
+
+DemZooms DemZoomsOf(const SiteFrame& frame, double voxel_m, const TileRange* native_range,
+                    int tile_px) {
+  DemZooms z;
+  z.native = NativeZoom(frame.origin().lat_deg, voxel_m, tile_px);
+  z.min = native_range ? OverviewZoom(RectOfRange(*native_range), z.native) : z.native;
+  return z;
+}
+
+Result<DemTile> DemTileOf(const TileRow& row) { return UnpackDemTile(row.id, row.data); }
+
+Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const ChangeSet& changes,
+                                            const SiteFrame& frame, const Store& store,
+                                            const ProductConfig& config) {
+  const double vs = volume.config().voxel_m;
+  const int px = config.dem.tile_px;
+  auto latest = store.LatestId();
+  if (!latest) return latest.error();
+  const int native = NativeZoom(frame.origin().lat_deg, vs, px);
+  auto extent = store.TileExtent("dem", native);
+  if (!extent) return extent.error();
+  const openvdb::CoordBBox all = volume.sdf()->evalActiveVoxelBoundingBox();
+  openvdb::CoordBBox region = *extent ? changes.bbox : all;
+  if (region.empty() || all.empty()) return std::vector<TileRow>();
+
+  // 1. The native tiles the changed cells (and their margin) touch.
+  const openvdb::Coord m(config.margin_cells, config.margin_cells, 0);
+  region = openvdb::CoordBBox(region.min() - m, region.max() + m);
+  const TileRange nat = RangeOf(MercatorOfCells(frame, region, vs), native);
+  std::vector<TileId> ids;
+  for (int y = nat.y0; y <= nat.y1; ++y)
+    for (int x = nat.x0; x <= nat.x1; ++x) ids.push_back({native, x, y});
+
+  // 2. Their surface, from the columns under them plus the margin, rendered in parallel.
+  const openvdb::CoordBBox cells =
+      CellsOfMercator(frame, RectOfRange(nat), vs, config.margin_cells, all);
+  const Heightmap h = ProductSurface(volume, config.dem, &cells);
+  std::vector<DemTile> rendered(ids.size());
+  tbb::parallel_for(size_t{0}, ids.size(),
+                    [&](size_t i) { rendered[i] = RenderTile(h, frame, ids[i], config.dem); });
+
+  DemUpdate update(store, *latest);
+  std::set<TileId> changed;
+  TileRange footprint = *extent ? **extent : TileRange{native, nat.x1, nat.y1, nat.x0, nat.y0};
+  for (auto& t : rendered) {
+    const TileId id = t.id;
+    const bool observed = t.AnyObserved();
+    auto c = update.Offer(std::move(t));
+    if (!c) return c.error();
+    if (*c) changed.insert(id);
+    if (observed) {
+      footprint.x0 = std::min(footprint.x0, id.x), footprint.x1 = std::max(footprint.x1, id.x);
+      footprint.y0 = std::min(footprint.y0, id.y), footprint.y1 = std::max(footprint.y1, id.y);
+    }
+  }
+  if (footprint.x0 > footprint.x1) return update.TakeRows();  // nothing observed anywhere
+
+  // 3. Down the pyramid: each parent of a changed tile from its four children.
+  //    Where the footprint grew so far that the site fits one tile only at a lower zoom
+  //    than before, the zooms new to the pyramid are built whole.
+  const int min_zoom = DemZoomsOf(frame, vs, &footprint, px).min;
+  const int old_min = *extent ? DemZoomsOf(frame, vs, &**extent, px).min : native;
+  for (int z = native - 1; z >= min_zoom && (!changed.empty() || z < old_min); --z) {
+    std::set<TileId> parents;
+    for (const auto& c : changed) parents.insert({z, c.x >> 1, c.y >> 1});
+    if (z < old_min) {
+      const TileRange all_z = RangeOf(RectOfRange(footprint), z);
+      for (int y = all_z.y0; y <= all_z.y1; ++y)
+        for (int x = all_z.x0; x <= all_z.x1; ++x) parents.insert({z, x, y});
+    }
+    changed.clear();
+    for (const auto& p : parents) {
+      const DemTile* children[4];
+      for (int k = 0; k < 4; ++k) {
+        auto c = update.Get({z + 1, 2 * p.x + (k & 1), 2 * p.y + (k >> 1)});
+        if (!c) return c.error();
+        children[k] = *c;
+      }
+      auto c = update.Offer(Downsample(p, children, px));
+      if (!c) return c.error();
+      if (*c) changed.insert(p);
+    }
+  }
+  return update.TakeRows();
+}
+
+}  // namespace strata::mapping

@@ -1,0 +1,63 @@
+/// @file handler.h
+/// @brief HTTP request handling as a pure function (STYLE.md: the Beast examples'
+/// `handle_request`): a request in, a response out, no sockets, so every route, ETag/304
+/// and error is testable directly. The routes are all registered in handler.cpp and
+/// documented in the README.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "strata/server/auth.h"
+#include "strata/server/metrics.h"
+#include "strata/server/tile_service.h"
+
+namespace strata::server {
+
+/// A request as the handler sees it. Header names are lower case.
+struct HttpRequest {
+  std::string method;  ///< "GET", "HEAD", "POST", "OPTIONS", ...
+  std::string target;  ///< origin-form, e.g. "/tiles/dem/3/4/2.png?v=7"
+  std::map<std::string, std::string> headers;
+  std::string Header(const std::string& lower_name) const {
+    auto it = headers.find(lower_name);
+    return it == headers.end() ? std::string() : it->second;
+  }
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::vector<std::pair<std::string, std::string>> headers;
+  std::shared_ptr<const std::string> body;  ///< may be null (no body)
+  std::string route;                        ///< the route template, for metrics
+};
+
+/// What the handler works with; shared by all connections, every member thread-safe.
+struct HandlerContext {
+  TileService* service = nullptr;
+  const Auth* auth = nullptr;  ///< null: reads open, no tokens
+  TicketBook* tickets = nullptr;
+  Metrics* metrics = nullptr;
+  std::string web_dir;     ///< static files of the web app ("" = none)
+  std::string public_url;  ///< base of absolute URLs ("" = http://<Host>)
+  /// Immutable caching for version-pinned responses, seconds; `latest` gets short_max_age.
+  int short_max_age_s = 5;
+};
+
+/// Answers one request. Never throws for bad input: 4xx with a JSON error body
+/// ({"error": {"status", "code", "message"}}).
+HttpResponse HandleRequest(const HttpRequest& request, HandlerContext& context);
+
+/// The role a request's credentials carry (Authorization: Bearer), nullopt if none or
+/// invalid. Used for the routes the handler does not serve itself (POST ingest, WS).
+std::optional<Principal> Authenticate(const HttpRequest& request, const HandlerContext& context);
+
+/// A JSON error response.
+HttpResponse ErrorResponse(int status, const std::string& message, const std::string& route);
+/// The HTTP status of an ErrorCode (the one place they are mapped).
+int StatusOf(ErrorCode code);
+
+}  // namespace strata::server

@@ -1,0 +1,565 @@
+#include "strata/server/handler.h"
+
+#include <zlib.h>
+
+#include <array>
+#include <charconv>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+
+#include "strata/server/request_target.h"
+
+namespace strata::server {
+namespace {
+
+using mapping::TileId;
+using nlohmann::json;
+
+constexpr int kMaxPageSize = 500;
+constexpr size_t kGzipMinBytes = 1024;
+constexpr size_t kMaxStaticFileBytes = size_t{64} << 20;
+
+std::shared_ptr<const std::string> Text(std::string s) {
+  return std::make_shared<const std::string>(std::move(s));
+}
+
+HttpResponse Json(const json& j, const std::string& route, int status = 200) {
+  HttpResponse r;
+  r.status = status;
+  r.route = route;
+  r.headers.emplace_back("Content-Type", "application/json");
+  r.body = Text(j.dump());
+  return r;
+}
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+bool AcceptsGzip(const HttpRequest& req) {
+  return Lower(req.Header("accept-encoding")).find("gzip") != std::string::npos;
+}
+
+/// RFC 1952 gzip of `in` (zlib's deflate with the gzip wrapper).
+std::string Gzip(const std::string& in) {
+  z_stream z{};
+  deflateInit2(&z, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
+  std::string out(deflateBound(&z, in.size()) + 32, '\0');
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(in.data()));
+  z.avail_in = static_cast<uInt>(in.size());
+  z.next_out = reinterpret_cast<Bytef*>(out.data());
+  z.avail_out = static_cast<uInt>(out.size());
+  deflate(&z, Z_FINISH);
+  out.resize(z.total_out);
+  deflateEnd(&z);
+  return out;
+}
+
+/// Whether If-None-Match names `etag` (a list, or "*"; W/ prefixes compared weakly).
+bool Matches(const std::string& if_none_match, const std::string& etag) {
+  if (if_none_match.empty()) return false;
+  if (if_none_match == "*") return true;
+  size_t pos = 0;
+  while (pos < if_none_match.size()) {
+    size_t end = if_none_match.find(',', pos);
+    if (end == std::string::npos) end = if_none_match.size();
+    std::string item = if_none_match.substr(pos, end - pos);
+    const auto b = item.find_first_not_of(" \t"), e = item.find_last_not_of(" \t");
+    item = b == std::string::npos ? "" : item.substr(b, e - b + 1);
+    if (item.rfind("W/", 0) == 0) item = item.substr(2);
+    if (item == etag) return true;
+    pos = end + 1;
+  }
+  return false;
+}
+
+/// A decimal query parameter; nullopt if absent. kInvalidArgument if not a number.
+Result<std::optional<int64_t>> Int(const Target& t, const char* key) {
+  auto v = t.Get(key);
+  if (!v) return std::optional<int64_t>();
+  int64_t n = 0;
+  const auto [p, ec] = std::from_chars(v->data(), v->data() + v->size(), n);
+  if (ec != std::errc() || p != v->data() + v->size())
+    return MakeError(ErrorCode::kInvalidArgument,
+                     std::string("query parameter '") + key + "' is not an integer");
+  return std::optional<int64_t>(n);
+}
+
+/// The version a tile request asks for: v=N (pinned) or v=latest / none.
+Result<std::pair<int64_t, bool>> VersionOf(const Target& t, const TileService& s) {
+  auto v = t.Get("v");
+  if (!v || *v == "latest") return std::pair<int64_t, bool>(s.latest(), false);
+  auto n = Int(t, "v");
+  if (!n) return n.error();
+  return std::pair<int64_t, bool>(**n, true);
+}
+
+json VersionJson(const mapping::VersionRecord& v, bool full) {
+  json j = {
+      {"id", v.id},
+      {"parent", v.parent},
+      {"commit_time_s", v.commit_time_s},
+      {"data_time_s", {v.data_t0_s, v.data_t1_s}},
+      {"vehicle", v.vehicle},
+      {"log_name", v.log_name},
+      {"log_sha256", v.log_sha256},
+      {"counts",
+       {{"pings", v.pings}, {"points", v.points}, {"rejected", v.rejected}, {"leaves", v.leaves}}},
+      {"hash", mapping::ToHex(v.hash)}};
+  if (full) {
+    j["software"] = v.software;
+    auto parse = [](const std::string& s) {
+      json p = json::parse(s, nullptr, false);
+      return p.is_discarded() ? json(s) : p;
+    };
+    j["parameters"] = parse(v.parameters);
+    j["calibration"] = parse(v.calibration);
+    j["bbox_voxels"] = v.bbox;
+    j["delta_hash"] = mapping::ToHex(v.delta_hash);
+    j["tiles_hash"] = mapping::ToHex(v.tiles_hash);
+    std::string sig;
+    for (unsigned char c : v.signature) {
+      static const char* kHex = "0123456789abcdef";
+      sig += kHex[c >> 4];
+      sig += kHex[c & 15];
+    }
+    j["signature_ed25519"] = sig;
+  }
+  return j;
+}
+
+std::string BaseUrl(const HttpRequest& req, const HandlerContext& ctx) {
+  if (!ctx.public_url.empty()) return ctx.public_url;
+  const std::string host = req.Header("host");
+  return "http://" + (host.empty() ? std::string("127.0.0.1") : host);
+}
+
+const char* ContentTypeOf(const std::string& ext) {
+  static const std::map<std::string, const char*> kTypes = {{".html", "text/html; charset=utf-8"},
+                                                            {".js", "text/javascript"},
+                                                            {".mjs", "text/javascript"},
+                                                            {".css", "text/css"},
+                                                            {".json", "application/json"},
+                                                            {".wasm", "application/wasm"},
+                                                            {".png", "image/png"},
+                                                            {".svg", "image/svg+xml"},
+                                                            {".glb", "model/gltf-binary"},
+                                                            {".ico", "image/x-icon"},
+                                                            {".map", "application/json"},
+                                                            {".txt", "text/plain; charset=utf-8"}};
+  auto it = kTypes.find(ext);
+  return it == kTypes.end() ? "application/octet-stream" : it->second;
+}
+
+/// The request being answered and its parsed target.
+struct Call {
+  const HttpRequest& req;
+  HandlerContext& ctx;
+  const Target& target;
+};
+
+/// A tile blob as a response: ETag, 304, caching, gzip where it pays.
+HttpResponse TileResponse(const Call& c, const Result<std::optional<Blob>>& blob, bool pinned,
+                          bool compressible, const std::string& route) {
+  if (!blob) return ErrorResponse(StatusOf(blob.error().code), blob.error().message, route);
+  HttpResponse r;
+  r.route = route;
+  const std::string cache = pinned ? "public, max-age=31536000, immutable"
+                                   : "public, max-age=" + std::to_string(c.ctx.short_max_age_s);
+  if (!*blob) {  // outside the site's bounds
+    r.status = 204;
+    r.headers.emplace_back("Cache-Control", cache);
+    return r;
+  }
+  const Blob& b = **blob;
+  const bool gzip = compressible && AcceptsGzip(c.req) && b.data->size() >= kGzipMinBytes;
+  // A strong ETag names the bytes sent: the gzip variant has its own.
+  const std::string etag = gzip ? b.etag.substr(0, b.etag.size() - 1) + "-gz\"" : b.etag;
+  r.headers.emplace_back("ETag", etag);
+  r.headers.emplace_back("Cache-Control", cache);
+  if (compressible) r.headers.emplace_back("Vary", "Accept-Encoding");
+  if (Matches(c.req.Header("if-none-match"), etag)) {
+    r.status = 304;
+    return r;
+  }
+  r.headers.emplace_back("Content-Type", b.media_type);
+  if (gzip) {
+    r.headers.emplace_back("Content-Encoding", "gzip");
+    r.body = Text(Gzip(*b.data));
+  } else {
+    r.body = b.data;
+  }
+  return r;
+}
+
+Result<TileRequest> TileCoords(const Call& c, std::span<const std::string_view> exts) {
+  const auto& s = c.target.segments;
+  return ParseTilePath(s[2], s[3], s[4], exts);
+}
+
+HttpResponse Site(const Call& c) {
+  const auto& s = c.ctx.service->site();
+  const LayerBounds b = c.ctx.service->Bounds("dem");
+  json j = {{"name", s.name},
+            {"origin",
+             {{"lat_deg", s.origin_lat_deg}, {"lon_deg", s.origin_lon_deg}, {"h_m", s.origin_h_m}}},
+            {"frame", "map frame: local ENU (x east, y north, z up) about the origin, metres"},
+            {"vertical_datum", s.vertical_datum},
+            {"water_level_m", s.water_level_m},
+            {"projected_crs", s.projected_crs},
+            {"tsdf", {{"voxel_m", s.tsdf.voxel_m}, {"truncation_m", s.tsdf.truncation_m}}},
+            {"latest_version", c.ctx.service->latest()},
+            {"public_key_pem", c.ctx.service->public_key_pem()}};
+  if (b.any) {
+    j["bounds"] = {b.west, b.south, b.east, b.north};
+    j["zooms"] = {b.min_zoom, b.native_zoom};
+  } else {
+    j["bounds"] = nullptr;
+  }
+  return Json(j, "/api/v1/site");
+}
+
+HttpResponse TileJson(const Call& c, const std::string& layer) {
+  const std::string route = "/tiles/" + layer + ".json";
+  const LayerBounds b = c.ctx.service->Bounds(layer);
+  const std::string encoding = c.target.Get("encoding").value_or("terrarium");
+  if (layer == "dem" && encoding != "terrarium" && encoding != "mapbox")
+    return ErrorResponse(400, "encoding must be terrarium or mapbox", route);
+  auto v = c.target.Get("v");
+  std::string query = layer == "dem" ? "?encoding=" + encoding : "";
+  if (v) query += (query.empty() ? "?v=" : "&v=") + *v;
+  const std::string ext = layer == "dem" ? ".png" : ".glb";
+  json j = {{"tilejson", "3.0.0"},
+            {"name", c.ctx.service->site().name + " " + layer},
+            {"scheme", "xyz"},
+            {"tiles", {BaseUrl(c.req, c.ctx) + "/tiles/" + layer + "/{z}/{x}/{y}" + ext + query}},
+            {"minzoom", b.any ? b.min_zoom : 0},
+            {"maxzoom", b.any ? b.native_zoom : 0},
+            {"version", std::to_string(c.ctx.service->latest())}};
+  if (b.any) {
+    j["bounds"] = {b.west, b.south, b.east, b.north};
+    j["center"] = {(b.west + b.east) / 2, (b.south + b.north) / 2, b.min_zoom};
+  }
+  if (layer == "dem") j["encoding"] = encoding;
+  HttpResponse r = Json(j, route);
+  r.headers.emplace_back("Cache-Control",
+                         "public, max-age=" + std::to_string(c.ctx.short_max_age_s));
+  return r;
+}
+
+HttpResponse Versions(const Call& c) {
+  const std::string route = "/api/v1/versions";
+  auto after = Int(c.target, "after");
+  auto limit = Int(c.target, "limit");
+  if (!after) return ErrorResponse(400, after.error().message, route);
+  if (!limit) return ErrorResponse(400, limit.error().message, route);
+  const int64_t n = limit->value_or(100);
+  if (n < 1 || n > kMaxPageSize)
+    return ErrorResponse(400, "limit must be 1.." + std::to_string(kMaxPageSize), route);
+  auto vs = c.ctx.service->Versions(after->value_or(0), static_cast<int>(n));
+  if (!vs) return ErrorResponse(StatusOf(vs.error().code), vs.error().message, route);
+  json list = json::array();
+  for (const auto& v : *vs) list.push_back(VersionJson(v, false));
+  json j = {{"versions", list}, {"latest", c.ctx.service->latest()}};
+  j["next_after"] =
+      !vs->empty() && vs->back().id < c.ctx.service->latest() ? json(vs->back().id) : json(nullptr);
+  return Json(j, route);
+}
+
+Result<int64_t> IdSegment(const std::string& s) {
+  int64_t id = 0;
+  const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), id);
+  if (ec != std::errc() || p != s.data() + s.size() || id < 1)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "version id '" + s + "' is not a positive integer");
+  return id;
+}
+
+HttpResponse Version(const Call& c, bool changes) {
+  const std::string route = changes ? "/api/v1/versions/{id}/changes" : "/api/v1/versions/{id}";
+  auto id = IdSegment(c.target.segments[3]);
+  if (!id) return ErrorResponse(400, id.error().message, route);
+  if (!changes) {
+    auto v = c.ctx.service->Version(*id);
+    if (!v) return ErrorResponse(StatusOf(v.error().code), v.error().message, route);
+    return Json(VersionJson(*v, true), route);
+  }
+  auto rows = c.ctx.service->Changes(*id);
+  if (!rows) return ErrorResponse(StatusOf(rows.error().code), rows.error().message, route);
+  json changed = json::object(), removed = json::object();
+  for (const auto& r : *rows) {
+    json& list = r.removed ? removed[r.row.layer] : changed[r.row.layer];
+    list.push_back({r.row.id.z, r.row.id.x, r.row.id.y});
+  }
+  return Json({{"id", *id}, {"changed", changed}, {"removed", removed}}, route);
+}
+
+HttpResponse Diff(const Call& c) {
+  const std::string route = "/api/v1/diff";
+  auto from = Int(c.target, "from");
+  auto to = Int(c.target, "to");
+  if (!from || !to || !*from || !*to)
+    return ErrorResponse(400, "from and to (version ids) are required", route);
+  auto d = c.ctx.service->Diff(**from, **to);
+  if (!d) return ErrorResponse(StatusOf(d.error().code), d.error().message, route);
+  const auto& v = d->volumes;
+  json tiles = json::array();
+  for (const auto& t : d->changed_native) tiles.push_back({t.z, t.x, t.y});
+  return Json({{"from", d->from},
+               {"to", d->to},
+               {"frame", "site ENU (metric)"},
+               {"cells", v.cells},
+               {"area_m2", v.area_m2},
+               {"cut_m3", v.cut_m3},
+               {"fill_m3", v.fill_m3},
+               {"cut_area_m2", v.cut_area_m2},
+               {"fill_area_m2", v.fill_area_m2},
+               {"net_m3", v.net_m3},
+               {"net_sigma_m3", v.net_sigma_m3},
+               {"max_lowering_m", v.max_lowering_m},
+               {"max_raising_m", v.max_raising_m},
+               {"changed_tiles", tiles}},
+              route);
+}
+
+HttpResponse DemTileRoute(const Call& c) {
+  const std::string route = "/tiles/dem/{z}/{x}/{y}";
+  static constexpr std::array<std::string_view, 3> kExt = {"png", "tif", "f32"};
+  auto t = TileCoords(c, kExt);
+  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  const std::string enc = c.target.Get("encoding").value_or("terrarium");
+  if (enc != "terrarium" && enc != "mapbox")
+    return ErrorResponse(400, "encoding must be terrarium or mapbox", route);
+  auto v = VersionOf(c.target, *c.ctx.service);
+  if (!v) return ErrorResponse(400, v.error().message, route);
+  const DemFormat f = t->extension == "png"   ? DemFormat::kPng
+                      : t->extension == "tif" ? DemFormat::kGeoTiff
+                                              : DemFormat::kF32;
+  auto blob = c.ctx.service->DemTile(
+      t->tile, f,
+      enc == "mapbox" ? mapping::DemEncoding::kMapbox : mapping::DemEncoding::kTerrarium, v->first);
+  return TileResponse(c, blob, v->second, f == DemFormat::kF32, route);
+}
+
+HttpResponse MeshTileRoute(const Call& c) {
+  const std::string route = "/tiles/mesh/{z}/{x}/{y}";
+  static constexpr std::array<std::string_view, 1> kExt = {"glb"};
+  auto t = TileCoords(c, kExt);
+  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  auto v = VersionOf(c.target, *c.ctx.service);
+  if (!v) return ErrorResponse(400, v.error().message, route);
+  return TileResponse(c, c.ctx.service->MeshTile(t->tile, v->first), v->second, false, route);
+}
+
+HttpResponse DiffTileRoute(const Call& c) {
+  const std::string route = "/tiles/diff/{z}/{x}/{y}";
+  static constexpr std::array<std::string_view, 2> kExt = {"png", "f32"};
+  auto t = TileCoords(c, kExt);
+  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  auto from = Int(c.target, "from");
+  auto to = Int(c.target, "to");
+  if (!from || !to || !*from || !*to)
+    return ErrorResponse(400, "from and to (version ids) are required", route);
+  const DiffFormat f = t->extension == "png" ? DiffFormat::kPng : DiffFormat::kF32;
+  return TileResponse(c, c.ctx.service->DiffTile(t->tile, f, **from, **to), true,
+                      f == DiffFormat::kF32, route);
+}
+
+HttpResponse Verify(const Call& c) {
+  const mapping::VerifyReport r = c.ctx.service->Verify();
+  return Json({{"ok", r.ok},
+               {"versions_checked", r.versions},
+               {"first_bad", r.first_bad ? json(r.first_bad) : json(nullptr)},
+               {"problem", r.problem},
+               {"checks",
+                {"parent links", "delta hashes", "tile hashes", "tiles hashes", "version hashes",
+                 "Ed25519 signatures"}}},
+              "/api/v1/verify");
+}
+
+HttpResponse WsTicket(const Call& c) {
+  const std::string route = "/api/v1/ws-ticket";
+  auto who = Authenticate(c.req, c.ctx);
+  if (!who) return ErrorResponse(401, "a valid bearer token is required", route);
+  if (!c.ctx.tickets) return ErrorResponse(503, "tickets are not available", route);
+  return Json({{"ticket", c.ctx.tickets->Issue(*who)},
+               {"expires_in_s", 30},
+               {"use", "/ws?ticket=<ticket>, once"}},
+              route);
+}
+
+HttpResponse StaticFile(const Call& c) {
+  const std::string route = "static";
+  namespace fs = std::filesystem;
+  fs::path p = c.ctx.web_dir;
+  // ParseTarget has refused "." and ".." segments and encoded slashes.
+  for (const auto& s : c.target.segments) p /= s;
+  std::error_code ec;
+  if (c.target.segments.empty() || fs::is_directory(p, ec)) p /= "index.html";
+  if (!fs::is_regular_file(p, ec)) return ErrorResponse(404, "not found", route);
+  const auto size = fs::file_size(p, ec);
+  if (ec || size > kMaxStaticFileBytes) return ErrorResponse(404, "not found", route);
+  std::ifstream in(p, std::ios::binary);
+  std::string data((std::istreambuf_iterator<char>(in)), {});
+  HttpResponse r;
+  r.route = route;
+  r.headers.emplace_back("Content-Type", ContentTypeOf(p.extension().string()));
+  r.headers.emplace_back("Cache-Control", "no-cache");
+  r.body = Text(std::move(data));
+  return r;
+}
+
+/// The route table: method, path pattern ("*" = any one segment), handler.
+struct Route {
+  const char* method;
+  std::vector<std::string_view> pattern;
+  std::function<HttpResponse(const Call&)> handle;
+  bool needs_read = true;
+};
+
+const std::vector<Route>& Routes() {
+  static const std::vector<Route> kRoutes = {
+      {"GET",
+       {"healthz"},
+       [](const Call& c) {
+         return Json({{"status", "ok"}, {"latest_version", c.ctx.service->latest()}}, "/healthz");
+       },
+       false},
+      {"GET",
+       {"metrics"},
+       [](const Call& c) {
+         HttpResponse r;
+         r.route = "/metrics";
+         r.headers.emplace_back("Content-Type", std::string(kMetricsContentType));
+         r.body = Text(c.ctx.metrics ? c.ctx.metrics->Text() : std::string());
+         return r;
+       }},
+      {"GET", {"api", "v1", "site"}, Site},
+      {"GET", {"tiles", "dem.json"}, [](const Call& c) { return TileJson(c, "dem"); }},
+      {"GET", {"tiles", "mesh.json"}, [](const Call& c) { return TileJson(c, "mesh"); }},
+      {"GET", {"api", "v1", "versions"}, Versions},
+      {"GET", {"api", "v1", "versions", "*"}, [](const Call& c) { return Version(c, false); }},
+      {"GET",
+       {"api", "v1", "versions", "*", "changes"},
+       [](const Call& c) { return Version(c, true); }},
+      {"GET", {"api", "v1", "diff"}, Diff},
+      {"GET", {"api", "v1", "verify"}, Verify},
+      {"GET", {"tiles", "dem", "*", "*", "*"}, DemTileRoute},
+      {"GET", {"tiles", "mesh", "*", "*", "*"}, MeshTileRoute},
+      {"GET", {"tiles", "diff", "*", "*", "*"}, DiffTileRoute},
+      {"POST", {"api", "v1", "ws-ticket"}, WsTicket, false},
+  };
+  return kRoutes;
+}
+
+bool MatchesPattern(const std::vector<std::string_view>& pattern, const Target& t) {
+  if (pattern.size() != t.segments.size()) return false;
+  for (size_t i = 0; i < pattern.size(); ++i)
+    if (pattern[i] != "*" && pattern[i] != t.segments[i]) return false;
+  return true;
+}
+
+void AddCommonHeaders(HttpResponse& r) {
+  r.headers.emplace_back("Access-Control-Allow-Origin", "*");
+  r.headers.emplace_back("Access-Control-Expose-Headers", "ETag");
+  r.headers.emplace_back("X-Content-Type-Options", "nosniff");
+}
+
+}  // namespace
+
+int StatusOf(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::kInvalidArgument:
+    case ErrorCode::kTruncated:
+      return 400;
+    case ErrorCode::kNotFound:
+      return 404;
+    case ErrorCode::kConflict:
+      return 409;
+    case ErrorCode::kUnsupported:
+      return 415;
+    case ErrorCode::kCorrupt:
+    case ErrorCode::kIo:
+    case ErrorCode::kInternal:
+      return 500;
+  }
+  return 500;
+}
+
+HttpResponse ErrorResponse(int status, const std::string& message, const std::string& route) {
+  static const std::map<int, const char*> kReasons = {
+      {400, "bad request"},       {401, "unauthorized"},       {403, "forbidden"},
+      {404, "not found"},         {405, "method not allowed"}, {409, "conflict"},
+      {413, "payload too large"}, {415, "unsupported"},        {500, "internal error"},
+      {503, "unavailable"}};
+  auto it = kReasons.find(status);
+  HttpResponse r = Json({{"error",
+                          {{"status", status},
+                           {"code", it == kReasons.end() ? "error" : it->second},
+                           {"message", message}}}},
+                        route, status);
+  if (status == 401) r.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"strata\"");
+  return r;
+}
+
+std::optional<Principal> Authenticate(const HttpRequest& req, const HandlerContext& ctx) {
+  if (!ctx.auth) return std::nullopt;
+  const std::string header = req.Header("authorization");  // BearerToken views into it
+  auto token = BearerToken(header);
+  if (!token) return std::nullopt;
+  return ctx.auth->Authorize(*token);
+}
+
+HttpResponse HandleRequest(const HttpRequest& req, HandlerContext& ctx) {
+  HttpResponse r;
+  auto target = ParseTarget(req.target);
+  if (!target) {
+    r = ErrorResponse(400, target.error().message, "unmatched");
+  } else if (req.method == "OPTIONS") {  // CORS preflight
+    r.status = 204;
+    r.route = "preflight";
+    r.headers.emplace_back("Access-Control-Allow-Methods", "GET, HEAD, POST, OPTIONS");
+    r.headers.emplace_back("Access-Control-Allow-Headers",
+                           "Authorization, If-None-Match, Content-Type");
+    r.headers.emplace_back("Access-Control-Max-Age", "86400");
+  } else {
+    const std::string method = req.method == "HEAD" ? "GET" : req.method;
+    const Route* found = nullptr;
+    bool path_known = false;
+    for (const auto& route : Routes()) {
+      if (!MatchesPattern(route.pattern, *target)) continue;
+      path_known = true;
+      if (method == route.method) {
+        found = &route;
+        break;
+      }
+    }
+    const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
+    if ((found && found->needs_read) || (!found && !path_known && method == "GET")) {
+      if (reads_need_token && !Authenticate(req, ctx)) {
+        r = ErrorResponse(401, "this server needs a token to read", "unauthorized");
+        AddCommonHeaders(r);
+        return r;
+      }
+    }
+    if (found) {
+      r = found->handle({req, ctx, *target});
+    } else if (path_known) {
+      r = ErrorResponse(405, req.method + " is not allowed on " + req.target.substr(0, 200),
+                        "unmatched");
+    } else if (method == "GET" && !ctx.web_dir.empty()) {
+      r = StaticFile({req, ctx, *target});
+    } else {
+      r = ErrorResponse(404, "no route for " + req.method + " " + req.target.substr(0, 200),
+                        "unmatched");
+    }
+  }
+  AddCommonHeaders(r);
+  if (req.method == "HEAD") r.body.reset();
+  return r;
+}
+
+}  // namespace strata::server

@@ -1,0 +1,446 @@
+// The Beast half of the server: listener, HTTP session, WebSocket session, shared state
+// (after Beast's example/websocket/server/chat-multi, Boost 1.74).
+#include "strata/server/http_server.h"
+
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/asio/thread_pool.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <filesystem>
+#include <thread>
+
+#include "server_state.h"
+
+namespace strata::server {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+HttpRequest ToRequest(const http::request_header<>& h) {
+  HttpRequest r;
+  r.method = std::string(h.method_string());
+  r.target = std::string(h.target());
+  for (const auto& f : h) {
+    std::string name(f.name_string());
+    for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    r.headers[name] = std::string(f.value());
+  }
+  return r;
+}
+
+/// One WebSocket subscriber of /ws: reads subscribe/ping messages, writes from a bounded
+/// queue filled only on its strand.
+class WsSession : public Subscriber, public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(tcp::socket&& socket, std::shared_ptr<SharedState> state)
+      : ws_(std::move(socket)), state_(std::move(state)) {}
+
+  template <class Body>
+  void Run(http::request<Body> req, bool offered_protocol) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(state_->options.max_ws_message_bytes);
+    ws_.set_option(
+        websocket::stream_base::decorator([offered_protocol](websocket::response_type& res) {
+          res.set(http::field::server, "strata");
+          if (offered_protocol) res.set(http::field::sec_websocket_protocol, "strata.v1");
+        }));
+    ws_.async_accept(req, beast::bind_front_handler(&WsSession::OnAccept, shared_from_this()));
+  }
+
+  /// From any thread: queues `msg` on the strand.
+  void SendText(std::shared_ptr<const std::string> msg) override {
+    net::post(ws_.get_executor(), [self = shared_from_this(), msg] { self->Enqueue(msg); });
+  }
+  void SendVersion(int64_t id, const ChangedTiles& changed,
+                   std::shared_ptr<const std::string> unfiltered) override {
+    net::post(ws_.get_executor(), [self = shared_from_this(), id, changed, unfiltered] {
+      const Subscription& s = self->subscription_;
+      const bool everything = s.layers.empty() && s.min_zoom == 0 &&
+                              s.max_zoom == mapping::kMaxZoom && s.west_deg <= -180 &&
+                              s.east_deg >= 180 && s.south_deg <= -kMaxMercatorLat_deg &&
+                              s.north_deg >= kMaxMercatorLat_deg;
+      if (everything) {
+        self->Enqueue(unfiltered);  // the common case: the message serialized once
+      } else {
+        self->Enqueue(
+            std::make_shared<const std::string>(VersionMessage(id, changed, &self->subscription_)));
+      }
+      self->last_version_ = id;
+    });
+  }
+  void Close() override {
+    net::post(ws_.get_executor(), [self = shared_from_this()] {
+      if (!self->ws_.is_open()) return;
+      self->closing_ = true;
+      self->ws_.async_close(websocket::close_code::going_away, [self](beast::error_code) {});
+    });
+  }
+
+ private:
+  void OnAccept(beast::error_code ec) {
+    if (ec) return;
+    state_->Join(weak_from_this());
+    joined_ = true;
+    DoRead();
+  }
+  void DoRead() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&WsSession::OnRead, shared_from_this()));
+  }
+  void OnRead(beast::error_code ec, size_t) {
+    if (ec) {
+      Leave();
+      return;
+    }
+    const std::string text = beast::buffers_to_string(buffer_.data());
+    buffer_.consume(buffer_.size());
+    static constexpr std::array<std::string_view, 2> kLayers = {"dem", "mesh"};
+    auto m = ParseClientMessage(text, kLayers);
+    if (!m) {
+      Enqueue(std::make_shared<const std::string>(ErrorMessage(m.error().message)));
+    } else if (m->type == ClientMessageType::kPing) {
+      Enqueue(std::make_shared<const std::string>(PongMessage()));
+    } else {
+      subscription_ = m->subscription;
+    }
+    DoRead();
+  }
+  void Enqueue(std::shared_ptr<const std::string> msg) {
+    if (closing_) return;
+    if (queue_.size() >= state_->options.ws_queue_messages) {
+      // A slow client: what it missed collapses to one resync (DESIGN.md section 8).
+      const bool writing = writing_;
+      std::shared_ptr<const std::string> head = writing ? queue_.front() : nullptr;
+      queue_.clear();
+      if (head) queue_.push_back(head);
+      queue_.push_back(std::make_shared<const std::string>(
+          ResyncMessage(std::max(last_version_, state_->service->latest()))));
+      state_->metrics.IncWsMessages("resync");
+      return;
+    }
+    queue_.push_back(std::move(msg));
+    if (!writing_) DoWrite();
+  }
+  void DoWrite() {
+    writing_ = true;
+    ws_.text(true);
+    ws_.async_write(net::buffer(*queue_.front()),
+                    beast::bind_front_handler(&WsSession::OnWrite, shared_from_this()));
+  }
+  void OnWrite(beast::error_code ec, size_t) {
+    writing_ = false;
+    if (ec) {
+      Leave();
+      return;
+    }
+    queue_.pop_front();
+    if (!queue_.empty()) DoWrite();
+  }
+  void Leave() {
+    if (joined_) state_->Leave(this);
+    joined_ = false;
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  std::shared_ptr<SharedState> state_;
+  beast::flat_buffer buffer_;
+  std::deque<std::shared_ptr<const std::string>> queue_;
+  Subscription subscription_;
+  int64_t last_version_ = 0;
+  bool writing_ = false, closing_ = false, joined_ = false;
+};
+
+/// One HTTP connection: reads a header, then its body (a string, or a file for an
+/// ingest), answers with HandleRequest, or hands the socket to a WebSocket session.
+class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(tcp::socket&& socket, std::shared_ptr<SharedState> state)
+      : stream_(std::move(socket)), state_(std::move(state)) {}
+  ~HttpSession() override {
+    state_->Untrack(this);
+    --state_->connections;
+  }
+
+  void StopIfIdle() override {
+    net::post(stream_.get_executor(), [self = shared_from_this()] {
+      if (self->idle_ && self->buffer_.size() == 0) self->stream_.cancel();
+    });
+  }
+
+  void Run() {
+    state_->Track(this, weak_from_this());
+    net::dispatch(stream_.get_executor(),
+                  beast::bind_front_handler(&HttpSession::DoRead, shared_from_this()));
+  }
+
+ private:
+  void DoRead() {
+    if (state_->stopping) return DoClose();
+    header_.emplace();
+    header_->header_limit(static_cast<uint32_t>(state_->options.max_header_bytes));
+    header_->body_limit(state_->options.max_body_bytes);
+    stream_.expires_after(first_ ? state_->options.read_timeout : state_->options.idle_timeout);
+    first_ = false;
+    idle_ = true;
+    http::async_read_header(stream_, buffer_, *header_,
+                            beast::bind_front_handler(&HttpSession::OnHeader, shared_from_this()));
+  }
+
+  void OnHeader(beast::error_code ec, size_t) {
+    idle_ = false;
+    if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
+        ec == net::error::operation_aborted)
+      return DoClose();
+    started_ = std::chrono::steady_clock::now();
+    if (ec) return SendError(ec == http::error::header_limit ? 431 : 400, ec.message(), false);
+    const auto& h = header_->get();
+    const HttpRequest req = ToRequest(h.base());
+    keep_alive_ = h.keep_alive();
+    if (websocket::is_upgrade(h)) return Upgrade(req);
+    if (h.method() == http::verb::post && h.target().starts_with("/api/v1/ingest"))
+      return StartIngest(req);
+    // Any other request: its (small) body into a string, then the pure handler.
+    body_.emplace(std::move(*header_));
+    stream_.expires_after(state_->options.read_timeout);
+    http::async_read(stream_, buffer_, *body_,
+                     beast::bind_front_handler(&HttpSession::OnBody, shared_from_this()));
+  }
+
+  void OnBody(beast::error_code ec, size_t) {
+    if (ec == http::error::body_limit) return SendError(413, "request body too large", false);
+    if (ec) return DoClose();
+    const HttpRequest req = ToRequest(body_->get().base());
+    Send(HandleRequest(req, state_->context));
+  }
+
+  void Upgrade(const HttpRequest& req) {
+    auto proto = ParseWsProtocols(req.Header("sec-websocket-protocol"));
+    if (!proto) return SendError(400, proto.error().message, false);
+    auto target = ParseTarget(req.target);
+    if (!target) return SendError(400, target.error().message, false);
+    if (target->segments != std::vector<std::string>{"ws"})
+      return SendError(404, "WebSockets are served on /ws", false);
+    if (proto->token && !proto->strata_v1)
+      return SendError(400, "a bearer subprotocol needs strata.v1 offered too", false);
+    if (state_->ReadsNeedToken()) {
+      std::optional<Principal> who;
+      if (proto->token) who = state_->auth.Authorize(*proto->token);
+      if (!who) {
+        if (auto t = target->Get("ticket")) who = state_->tickets.Redeem(*t);
+      }
+      if (!who)
+        return SendError(401, "a token (subprotocol bearer.<token>) or a ticket is needed", false);
+    }
+    stream_.expires_never();
+    std::make_shared<WsSession>(stream_.release_socket(), state_)
+        ->Run(header_->release(), proto->strata_v1);
+  }
+
+  void StartIngest(const HttpRequest& req) {
+    auto who = Authenticate(req, state_->context);
+    if (!who) return SendError(401, "ingest needs a token with the ingest role", false);
+    if (!Allows(who->role, Role::kIngest))
+      return SendError(403, "token '" + who->name + "' has no ingest role", false);
+    // Streamed to a file in the store (never buffered whole), then the same pipeline as
+    // `strata ingest`, on the one writer thread.
+    std::error_code fec;
+    const auto dir = std::filesystem::path(state_->options.store_dir) / "incoming";
+    std::filesystem::create_directories(dir, fec);
+    path_ = (dir / ("post-" + std::to_string(++state_->uploads) + "-" + std::to_string(::getpid()) +
+                    ".slog"))
+                .string();
+    file_.emplace(std::move(*header_));
+    file_->body_limit(state_->options.max_ingest_bytes);
+    beast::error_code ec;
+    file_->get().body().open(path_.c_str(), beast::file_mode::write, ec);
+    if (ec) return SendError(500, "cannot stage the upload: " + ec.message(), false);
+    stream_.expires_after(state_->options.read_timeout);
+    http::async_read(stream_, buffer_, *file_,
+                     beast::bind_front_handler(&HttpSession::OnIngestBody, shared_from_this()));
+  }
+
+  void OnIngestBody(beast::error_code ec, size_t) {
+    file_->get().body().file().close(ec);
+    if (ec == http::error::body_limit) {
+      std::filesystem::remove(path_);
+      return SendError(413, "log larger than the ingest limit", false);
+    }
+    if (ec) {
+      std::filesystem::remove(path_);
+      return DoClose();
+    }
+    state_->SubmitIngest(path_, [self = shared_from_this()](HttpResponse r) {
+      net::post(self->stream_.get_executor(),
+                [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
+    });
+  }
+
+  void SendError(int status, const std::string& message, bool keep_alive) {
+    keep_alive_ = keep_alive;
+    Send(ErrorResponse(status, message, "unmatched"));
+  }
+
+  void Send(HttpResponse r) {
+    auto res = std::make_shared<http::response<http::string_body>>();
+    res->result(static_cast<unsigned>(r.status));
+    res->version(11);
+    res->set(http::field::server, "strata");
+    for (const auto& [k, v] : r.headers) res->insert(k, v);
+    if (r.body) res->body() = *r.body;
+    res->keep_alive(keep_alive_ && !state_->stopping);
+    res->prepare_payload();
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    state_->metrics.RecordRequest(r.route, r.status, s, res->body().size());
+    response_ = res;
+    stream_.expires_after(state_->options.read_timeout);
+    http::async_write(
+        stream_, *res,
+        beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), res->keep_alive()));
+  }
+
+  void OnWrite(bool keep_alive, beast::error_code ec, size_t) {
+    response_.reset();
+    if (ec || !keep_alive) return DoClose();
+    DoRead();
+  }
+
+  void DoClose() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  }
+
+  beast::tcp_stream stream_;
+  std::shared_ptr<SharedState> state_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::empty_body>> header_;
+  std::optional<http::request_parser<http::string_body>> body_;
+  std::optional<http::request_parser<http::file_body>> file_;
+  std::shared_ptr<void> response_;
+  std::string path_;
+  std::chrono::steady_clock::time_point started_{std::chrono::steady_clock::now()};
+  bool keep_alive_ = true, first_ = true, idle_ = false;
+};
+
+}  // namespace
+
+struct Server::Impl {
+  net::io_context ioc;
+  std::shared_ptr<SharedState> state;
+  tcp::acceptor acceptor{ioc};
+  net::steady_timer poll_timer{ioc};
+  std::vector<std::thread> threads;
+  std::atomic<bool> stopped{false};
+  uint16_t port = 0;
+
+  void Accept() {
+    acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket s) {
+      if (ec) return;  // closed by Stop()
+      if (state->connections.load() >= state->options.max_connections) {
+        beast::error_code ignored;
+        s.close(ignored);  // over the limit: refused at once
+      } else {
+        ++state->connections;
+        std::make_shared<HttpSession>(std::move(s), state)->Run();
+      }
+      Accept();
+    });
+  }
+
+  void Poll() {
+    poll_timer.expires_after(state->options.poll_interval);
+    poll_timer.async_wait([this](beast::error_code ec) {
+      if (ec || state->stopping) return;
+      state->PollAndBroadcast();
+      Poll();
+    });
+  }
+};
+
+Server::Server(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Server::~Server() {
+  Stop();
+  Wait();
+}
+
+Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
+  auto state = SharedState::Make(options);
+  if (!state) return state.error();
+  auto impl = std::make_shared<Impl>();
+  impl->state = *state;
+  const auto colon = options.bind.rfind(':');
+  if (colon == std::string::npos)
+    return MakeError(ErrorCode::kInvalidArgument, "--bind must be host:port, not " + options.bind);
+  beast::error_code ec;
+  const auto address = net::ip::make_address(options.bind.substr(0, colon), ec);
+  int port = -1;
+  try {
+    port = std::stoi(options.bind.substr(colon + 1));
+  } catch (...) {
+  }
+  if (ec || port < 0 || port > 65535)
+    return MakeError(ErrorCode::kInvalidArgument, "--bind: bad address " + options.bind);
+  const tcp::endpoint ep(address, static_cast<uint16_t>(port));
+  impl->acceptor.open(ep.protocol(), ec);
+  if (!ec) impl->acceptor.set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) impl->acceptor.bind(ep, ec);
+  if (!ec) impl->acceptor.listen(net::socket_base::max_listen_connections, ec);
+  if (ec)
+    return MakeError(ErrorCode::kIo, "cannot listen on " + options.bind + ": " + ec.message());
+  impl->port = impl->acceptor.local_endpoint().port();
+  impl->Accept();
+  impl->Poll();
+  for (int i = 0; i < std::max(1, options.threads); ++i)
+    impl->threads.emplace_back([impl] { impl->ioc.run(); });
+  return std::unique_ptr<Server>(new Server(impl));
+}
+
+uint16_t Server::port() const { return impl_->port; }
+
+void Server::Stop() {
+  if (impl_->stopped.exchange(true)) return;
+  auto impl = impl_;
+  net::post(impl->ioc, [impl] {
+    beast::error_code ec;
+    impl->acceptor.close(ec);
+    impl->poll_timer.cancel();
+    impl->state->stopping = true;
+    impl->state->CloseAll();  // WebSockets get a close frame
+  });
+  // In-flight requests and ingests finish; after the grace period the rest is cut off.
+  std::thread([impl] {
+    impl->state->DrainIngest(impl->state->options.shutdown_grace);
+    const auto deadline = std::chrono::steady_clock::now() + impl->state->options.shutdown_grace;
+    while (impl->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    impl->ioc.stop();
+  }).detach();
+}
+
+void Server::Wait() {
+  for (auto& t : impl_->threads)
+    if (t.joinable()) t.join();
+}
+
+Result<void> Server::Run(const ServerOptions& options,
+                         const std::function<void(uint16_t)>& on_listening) {
+  auto server = Start(options);
+  if (!server) return server.error();
+  if (on_listening) on_listening((*server)->port());
+  net::io_context signals_ioc;
+  net::signal_set signals(signals_ioc, SIGINT, SIGTERM);
+  signals.async_wait([&](beast::error_code, int) { (*server)->Stop(); });
+  std::thread waiter([&] { signals_ioc.run(); });
+  (*server)->Wait();
+  signals_ioc.stop();
+  waiter.join();
+  return {};
+}
+
+}  // namespace strata::server

@@ -1,0 +1,181 @@
+#include "server_state.h"
+
+#include <chrono>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "strata/ingest/ingest_log.h"
+
+namespace strata::server {
+
+Result<std::shared_ptr<SharedState>> SharedState::Make(const ServerOptions& options) {
+  auto state = std::make_shared<SharedState>();
+  state->options = options;
+  auto service = TileService::Open(options.store_dir);
+  if (!service) return service.error();
+  state->service = std::move(*service);
+  if (!options.auth_file.empty()) {
+    auto auth = LoadAuth(options.auth_file);
+    if (!auth) return auth.error();
+    state->auth = std::move(*auth);
+  }
+  state->context.service = state->service.get();
+  state->context.auth = &state->auth;
+  state->context.tickets = &state->tickets;
+  state->context.metrics = &state->metrics;
+  state->context.web_dir = options.web_dir;
+  state->context.public_url = options.public_url;
+  state->ingest_thread_ = std::thread([s = state.get()] { s->IngestLoop(); });
+  return state;
+}
+
+SharedState::~SharedState() { DrainIngest(std::chrono::milliseconds(0)); }
+
+void SharedState::Join(std::weak_ptr<Subscriber> s) {
+  std::lock_guard lock(subs_mu_);
+  if (auto p = s.lock()) subs_[p.get()] = s;
+  metrics.SetWsClients(static_cast<int64_t>(subs_.size()));
+}
+
+void SharedState::Leave(Subscriber* s) {
+  std::lock_guard lock(subs_mu_);
+  subs_.erase(s);
+  metrics.SetWsClients(static_cast<int64_t>(subs_.size()));
+}
+
+void SharedState::Broadcast(std::shared_ptr<const std::string> message) {
+  // Copy the weak pointers, send without the lock (chat-multi's shared_state::send).
+  std::vector<std::weak_ptr<Subscriber>> v;
+  {
+    std::lock_guard lock(subs_mu_);
+    for (const auto& [p, w] : subs_) v.push_back(w);
+  }
+  for (const auto& w : v)
+    if (auto s = w.lock()) s->SendText(message);
+}
+
+void SharedState::PollAndBroadcast() {
+  std::lock_guard poll_lock(poll_mu_);  // the poller and the ingest thread
+  auto fresh = service->Poll();
+  if (!fresh || fresh->empty()) return;
+  std::vector<std::weak_ptr<Subscriber>> v;
+  {
+    std::lock_guard lock(subs_mu_);
+    for (const auto& [p, w] : subs_) v.push_back(w);
+  }
+  for (const auto& version : *fresh) {
+    ChangedTiles changed;
+    if (auto rows = service->Changes(version.id)) {
+      for (const auto& r : *rows) changed[r.row.layer].push_back(r.row.id);
+    }
+    auto message =
+        std::make_shared<const std::string>(VersionMessage(version.id, changed, nullptr));
+    for (const auto& w : v) {
+      if (auto s = w.lock()) {
+        s->SendVersion(version.id, changed, message);
+        metrics.IncWsMessages("version");
+      }
+    }
+    if (version.data_t1_s > 1e9)  // data times in Unix seconds: the lag is meaningful
+      metrics.SetIngestLag(version.commit_time_s - version.data_t1_s);
+  }
+}
+
+void SharedState::CloseAll() {
+  std::vector<std::weak_ptr<Subscriber>> v;
+  {
+    std::lock_guard lock(subs_mu_);
+    for (const auto& [p, w] : subs_) v.push_back(w);
+  }
+  for (const auto& w : v)
+    if (auto s = w.lock()) s->Close();
+  std::vector<std::weak_ptr<Stoppable>> c;
+  {
+    std::lock_guard lock(conns_mu_);
+    for (const auto& [p, w] : conns_) c.push_back(w);
+  }
+  for (const auto& w : c)
+    if (auto s = w.lock()) s->StopIfIdle();
+}
+
+void SharedState::Track(Stoppable* c, std::weak_ptr<Stoppable> w) {
+  std::lock_guard lock(conns_mu_);
+  conns_[c] = std::move(w);
+}
+
+void SharedState::Untrack(Stoppable* c) {
+  std::lock_guard lock(conns_mu_);
+  conns_.erase(c);
+}
+
+void SharedState::SubmitIngest(const std::string& path, std::function<void(HttpResponse)> done) {
+  std::lock_guard lock(ingest_mu_);
+  if (ingest_stop_) {
+    done(ErrorResponse(503, "the server is shutting down", "/api/v1/ingest"));
+    return;
+  }
+  ingest_queue_.emplace_back(path, std::move(done));
+  ingest_cv_.notify_all();
+}
+
+void SharedState::IngestLoop() {
+  while (true) {
+    std::pair<std::string, std::function<void(HttpResponse)>> job;
+    {
+      std::unique_lock lock(ingest_mu_);
+      ingest_cv_.wait(lock, [&] { return ingest_stop_ || !ingest_queue_.empty(); });
+      if (ingest_queue_.empty()) return;  // stopping, nothing left
+      job = std::move(ingest_queue_.front());
+      ingest_queue_.pop_front();
+      ingest_busy_ = true;
+    }
+    ingest::IngestOptions o;
+    o.log_path = job.first;
+    o.store_dir = options.store_dir;
+    auto r = ingest::IngestLog(o);
+    std::error_code ec;
+    std::filesystem::remove(job.first, ec);
+    PollAndBroadcast();  // push the new versions now, not at the next poll
+    HttpResponse res;
+    if (!r) {
+      // The log's own faults are the client's (422); a second writer is a conflict.
+      const int status = r.error().code == ErrorCode::kCorrupt ||
+                                 r.error().code == ErrorCode::kTruncated ||
+                                 r.error().code == ErrorCode::kInvalidArgument
+                             ? 422
+                             : StatusOf(r.error().code);
+      res = ErrorResponse(status, r.error().message, "/api/v1/ingest");
+      metrics.IncIngest("error");
+    } else {
+      nlohmann::json j = {{"versions", r->versions},
+                          {"already_ingested", r->already_ingested},
+                          {"resumed", r->resumed},
+                          {"localized", r->localized},
+                          {"log_sha256", r->log_sha256},
+                          {"scans", r->scans},
+                          {"truncated_bytes", r->truncated_bytes}};
+      res.status = r->already_ingested ? 200 : 201;
+      res.route = "/api/v1/ingest";
+      res.headers.emplace_back("Content-Type", "application/json");
+      res.body = std::make_shared<const std::string>(j.dump());
+      metrics.IncIngest("ok", r->scans);
+    }
+    job.second(std::move(res));
+    std::lock_guard lock(ingest_mu_);
+    ingest_busy_ = false;
+    ingest_cv_.notify_all();
+  }
+}
+
+void SharedState::DrainIngest(std::chrono::milliseconds timeout) {
+  {
+    std::unique_lock lock(ingest_mu_);
+    ingest_cv_.wait_for(lock, timeout, [&] { return ingest_queue_.empty() && !ingest_busy_; });
+    ingest_stop_ = true;
+    ingest_cv_.notify_all();
+  }
+  if (ingest_thread_.joinable() && ingest_thread_.get_id() != std::this_thread::get_id())
+    ingest_thread_.join();
+}
+
+}  // namespace strata::server

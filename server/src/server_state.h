@@ -1,0 +1,99 @@
+/// @file server_state.h
+/// @brief Internal: what all connections of a server share (Beast's chat-multi
+/// `shared_state`): the tile service, auth, metrics, the WebSocket subscribers, the one
+/// ingest writer and the poller that notices committed versions. No Beast in it.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "strata/server/auth.h"
+#include "strata/server/handler.h"
+#include "strata/server/http_server.h"
+#include "strata/server/metrics.h"
+#include "strata/server/request_target.h"
+#include "strata/server/subscription.h"
+#include "strata/server/tile_service.h"
+
+namespace strata::server {
+
+using ChangedTiles = std::map<std::string, std::vector<mapping::TileId>>;
+
+/// A WebSocket subscriber; every member may be called from any thread (it posts to its
+/// own strand).
+class Subscriber {
+ public:
+  virtual ~Subscriber() = default;
+  /// A committed version: `unfiltered` is the message serialized once for subscribers
+  /// without a filter; a filtering one serializes its own.
+  virtual void SendVersion(int64_t id, const ChangedTiles& changed,
+                           std::shared_ptr<const std::string> unfiltered) = 0;
+  virtual void SendText(std::shared_ptr<const std::string> message) = 0;
+  /// Sends a close frame.
+  virtual void Close() = 0;
+};
+
+/// An HTTP connection, told to close when the server stops if it is between requests.
+class Stoppable {
+ public:
+  virtual ~Stoppable() = default;
+  virtual void StopIfIdle() = 0;
+};
+
+class SharedState {
+ public:
+  static Result<std::shared_ptr<SharedState>> Make(const ServerOptions& options);
+  ~SharedState();
+
+  ServerOptions options;
+  std::unique_ptr<TileService> service;
+  Auth auth;
+  TicketBook tickets;
+  Metrics metrics;
+  HandlerContext context;
+  std::atomic<int> connections{0};
+  std::atomic<bool> stopping{false};
+  std::atomic<uint64_t> uploads{0};
+
+  bool ReadsNeedToken() const { return auth.read_access() == ReadAccess::kToken; }
+
+  void Join(std::weak_ptr<Subscriber> s);
+  void Leave(Subscriber* s);
+  /// Sends `message` to every subscriber (a pose).
+  void Broadcast(std::shared_ptr<const std::string> message);
+  /// Checks the store for new versions (any process) and pushes each to the subscribers.
+  void PollAndBroadcast();
+  /// Close frames to every subscriber, and idle HTTP connections closed.
+  void CloseAll();
+  void Track(Stoppable* c, std::weak_ptr<Stoppable> w);
+  void Untrack(Stoppable* c);
+
+  /// Queues the staged log at `path` for the writer thread; `done` gets the response
+  /// (versions created, or the error) from that thread. The file is removed afterwards.
+  void SubmitIngest(const std::string& path, std::function<void(HttpResponse)> done);
+  /// Waits up to `timeout` for queued ingests to finish, then stops the writer.
+  void DrainIngest(std::chrono::milliseconds timeout);
+
+ private:
+  void IngestLoop();
+
+  std::mutex subs_mu_;
+  std::map<Subscriber*, std::weak_ptr<Subscriber>> subs_;
+  std::mutex poll_mu_;
+  std::mutex conns_mu_;
+  std::map<Stoppable*, std::weak_ptr<Stoppable>> conns_;
+
+  std::mutex ingest_mu_;
+  std::condition_variable ingest_cv_;
+  std::deque<std::pair<std::string, std::function<void(HttpResponse)>>> ingest_queue_;
+  bool ingest_busy_ = false, ingest_stop_ = false;
+  std::thread ingest_thread_;
+};
+
+}  // namespace strata::server
