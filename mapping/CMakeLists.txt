@@ -19,6 +19,8 @@ add_library(strata_mapping STATIC
   src/dem_pyramid.cpp
   src/volumes.cpp
   src/dem_export.cpp
+  src/mesh_tile.cpp
+  src/glb_writer.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping

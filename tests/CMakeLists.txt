@@ -43,3 +43,5 @@ strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_
   LIBS strata::server_core nlohmann_json::nlohmann_json)
 strata_test(server_test SOURCES server/handler_test.cpp
   LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
+strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
+  LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
