@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 
 namespace strata::mapping {
@@ -94,6 +95,43 @@ class DemUpdate {
   std::vector<TileRow> rows_;
 };
 
+/// Adds the row of a tile of `layer` if its bytes differ from the store's latest; true if
+/// they did.
+Result<bool> OfferRow(const Store& store, int64_t latest, const std::string& layer,
+                      const TileId& id, std::string data, std::vector<TileRow>& rows) {
+  auto cur = store.Tile(layer, id, latest);
+  if (!cur) return cur.error();
+  const Digest hash = Sha256(data.data(), data.size());
+  const bool changed = data.empty() ? cur->has_value() : !*cur || (*cur)->hash != hash;
+  if (changed) rows.push_back({layer, id, 0, hash, std::move(data)});
+  return changed;
+}
+
+/// The GLB of each tile (empty where no surface), meshed in parallel.
+Result<std::vector<std::string>> MeshTiles(const TsdfVolume& volume, const SiteFrame& frame,
+                                           const std::vector<TileId>& ids, int native,
+                                           const MeshConfig& config) {
+  std::vector<std::string> glbs(ids.size());
+  std::vector<std::optional<Error>> errors(ids.size());
+  tbb::parallel_for(size_t{0}, ids.size(), [&](size_t i) {
+    auto m = ExtractMeshTile(volume, frame, ids[i], native, config);
+    if (!m) {
+      if (m.error().code != ErrorCode::kUnsupported) errors[i] = m.error();
+      return;
+    }
+    if (m->empty()) return;
+    auto glb = EncodeMeshGlb(*m, ids[i], config);
+    if (!glb) {
+      errors[i] = glb.error();
+      return;
+    }
+    glbs[i] = std::move(*glb);
+  });
+  for (auto& e : errors)
+    if (e) return *e;
+  return glbs;
+}
+
 }  // namespace
 
 DemZooms DemZoomsOf(const SiteFrame& frame, double voxel_m, const TileRange* native_range,
@@ -151,6 +189,23 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
     }
   }
   if (footprint.x0 > footprint.x1) return update.TakeRows();  // nothing observed anywhere
+  std::vector<TileRow> mesh_rows;
+  if (config.mesh_levels > 0) {
+    // Mesh tiles: the same native tiles, then the parents of those that changed, each
+    // meshed from the volume at its own zoom (mesh_tile.h).
+    std::vector<TileId> level = ids;
+    for (int k = 0; k < config.mesh_levels && !level.empty(); ++k) {
+      auto glbs = MeshTiles(volume, frame, level, native, config.mesh);
+      if (!glbs) return glbs.error();
+      std::set<TileId> parents;
+      for (size_t i = 0; i < level.size(); ++i) {
+        auto c = OfferRow(store, *latest, "mesh", level[i], std::move((*glbs)[i]), mesh_rows);
+        if (!c) return c.error();
+        if (*c) parents.insert({level[i].z - 1, level[i].x >> 1, level[i].y >> 1});
+      }
+      level.assign(parents.begin(), parents.end());
+    }
+  }
 
   // 3. Down the pyramid: each parent of a changed tile from its four children.
   //    Where the footprint grew so far that the site fits one tile only at a lower zoom
@@ -178,7 +233,9 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
       if (*c) changed.insert(p);
     }
   }
-  return update.TakeRows();
+  std::vector<TileRow> rows = update.TakeRows();
+  for (auto& r : mesh_rows) rows.push_back(std::move(r));
+  return rows;
 }
 
 }  // namespace strata::mapping

@@ -8,6 +8,7 @@
 #include <boost/asio/thread_pool.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/http/span_body.hpp>
 #include <boost/beast/websocket.hpp>
 #include <filesystem>
 #include <thread>
@@ -287,17 +288,20 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   }
 
   void Send(HttpResponse r) {
-    auto res = std::make_shared<http::response<http::string_body>>();
+    // The body is the cache's shared bytes, not a copy (a span over them, kept alive by
+    // body_ until the write completes).
+    auto res = std::make_shared<http::response<http::span_body<const char>>>();
     res->result(static_cast<unsigned>(r.status));
     res->version(11);
     res->set(http::field::server, "strata");
     for (const auto& [k, v] : r.headers) res->insert(k, v);
-    if (r.body) res->body() = *r.body;
+    body_bytes_ = r.body;
+    if (body_bytes_) res->body() = {body_bytes_->data(), body_bytes_->size()};
     res->keep_alive(keep_alive_ && !state_->stopping);
     res->prepare_payload();
     const double s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
-    state_->metrics.RecordRequest(r.route, r.status, s, res->body().size());
+    state_->metrics.RecordRequest(r.route, r.status, s, body_bytes_ ? body_bytes_->size() : 0);
     response_ = res;
     stream_.expires_after(state_->options.read_timeout);
     http::async_write(
@@ -307,6 +311,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
 
   void OnWrite(bool keep_alive, beast::error_code ec, size_t) {
     response_.reset();
+    body_bytes_.reset();
     if (ec || !keep_alive) return DoClose();
     DoRead();
   }
@@ -323,6 +328,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   std::optional<http::request_parser<http::string_body>> body_;
   std::optional<http::request_parser<http::file_body>> file_;
   std::shared_ptr<void> response_;
+  std::shared_ptr<const std::string> body_bytes_;
   std::string path_;
   std::chrono::steady_clock::time_point started_{std::chrono::steady_clock::now()};
   bool keep_alive_ = true, first_ = true, idle_ = false;

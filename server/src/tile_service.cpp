@@ -200,9 +200,18 @@ struct TileService::Impl {
       mapping::MercatorToLonLat(b.mercator.x0, b.mercator.y0, b.west, b.south);
       mapping::MercatorToLonLat(b.mercator.x1, b.mercator.y1, b.east, b.north);
     }
+    // Mesh tiles cover the DEM's footprint at the zooms near the native one that have them.
+    LayerBounds m = b;
+    m.any = false;
+    for (int z = b.native_zoom; b.any && z >= b.min_zoom; --z) {
+      auto e = s.TileExtent("mesh", z);
+      if (!e || !*e) break;
+      m.any = true;
+      m.min_zoom = z;
+    }
     std::lock_guard lock(bounds_mu);
     bounds["dem"] = b;
-    bounds["mesh"] = b;  // mesh tiles cover the DEM's footprint
+    bounds["mesh"] = m;
   }
 };
 

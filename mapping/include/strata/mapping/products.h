@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "strata/mapping/dem_pyramid.h"
+#include "strata/mapping/mesh_tile.h"
 #include "strata/mapping/site_frame.h"
 #include "strata/mapping/store.h"
 #include "strata/mapping/tsdf_volume.h"
@@ -20,6 +21,10 @@ struct ProductConfig {
   /// Cells beyond a changed leaf whose surface may change with it: DropIsolatedCells'
   /// window (2), FillSmallHoles' passes (2) and the bilinear sample (1).
   int margin_cells = 6;
+  /// Mesh tiles (layer "mesh", GLB) at this many zooms from the native one down (the
+  /// near field of a 3D view; lower zooms are DEM only). 0 = none.
+  int mesh_levels = 2;
+  MeshConfig mesh;
 };
 
 /// The site's DEM zooms: native (cells no larger than a voxel) and the overview zoom of
@@ -30,8 +35,9 @@ struct DemZooms {
 DemZooms DemZoomsOf(const SiteFrame& frame, double voxel_m, const TileRange* native_range,
                     int tile_px = 256);
 
-/// The rows of the next version: for layer "dem", every tile whose content differs from
-/// the store's latest (a changed tile, or a removal where nothing is observed any more).
+/// The rows of the next version: for layers "dem" and "mesh", every tile whose content
+/// differs from the store's latest (a changed tile, or a removal where nothing is
+/// observed any more). Mesh tiles are meshed from the volume at each of their zooms.
 /// `volume` is the map after the version's integrations, `changes` what they changed;
 /// the store is read for the current rows. A store without DEM rows (new, or migrated
 /// from schema 1) gets the whole pyramid. Errors: the store's.
