@@ -15,11 +15,13 @@ build: setup
 	cmake --preset $(PRESET) -DSTRATA_WERROR=ON
 	cmake --build --preset $(PRESET)
 
-# Until the server and viewer exist, the demo simulates the reference survey and a dig
-# on the same site, ingests both into a store (poses: each log localized by its own
-# navigation records), lists the versions, verifies the store, reports the dig's volume
-# and exports the DEM tile pyramid and the site DEM (COG). A second run reuses what
-# exists.
+# The demo simulates the reference survey and a dig on the same site, ingests both into a
+# store (poses: each log localized by its own navigation records), lists the versions,
+# verifies the store, reports the dig's volume, exports the site DEM (COG) and serves the
+# store with the web app at the printed URL (Ctrl-C stops). A second run reuses what
+# exists. DEMO_BIND=0.0.0.0:8080 serves beyond this machine.
+DEMO_BIND ?= 127.0.0.1:8080
+WEB := clients/web/dist
 DEMO := demo-data
 demo: build
 	@test -f $(DEMO)/bejanca/survey.slog || \
@@ -31,11 +33,14 @@ demo: build
 	$(STRATA) ingest $(DEMO)/dig/survey_2.slog --store $(DEMO)/store
 	$(STRATA) versions --store $(DEMO)/store
 	$(STRATA) verify --store $(DEMO)/store
-	@last=$$($(STRATA) versions --store $(DEMO)/store --json | python3 -c 'import json,sys; print(json.load(sys.stdin)[-1]["id"])'); \
+	@test -f $(DEMO)/dig-volume.txt || { \
+	  last=$$($(STRATA) versions --store $(DEMO)/store --json | python3 -c 'import json,sys; print(json.load(sys.stdin)[-1]["id"])'); \
 	  echo "== the dig: volume between the two surveys of it (versions $$((last - 1)) and $$last)"; \
-	  $(STRATA) diff --store $(DEMO)/store --from $$((last - 1)) --to $$last
-	$(STRATA) export tiles --store $(DEMO)/store --out $(DEMO)/tiles
-	$(STRATA) export dem --store $(DEMO)/store --out $(DEMO)/site.tif
+	  $(STRATA) diff --store $(DEMO)/store --from $$((last - 1)) --to $$last; } > $(DEMO)/dig-volume.txt
+	@cat $(DEMO)/dig-volume.txt
+	@test -f $(DEMO)/site.tif || $(STRATA) export dem --store $(DEMO)/store --out $(DEMO)/site.tif
+	@echo "== serving: open http://$(DEMO_BIND)/ (API: http://$(DEMO_BIND)/api/v1/site)"
+	$(STRATA) serve --store $(DEMO)/store --bind $(DEMO_BIND) $(if $(wildcard $(WEB)/index.html),--web $(WEB))
 
 unit: build
 	ctest --preset $(PRESET) -j2
