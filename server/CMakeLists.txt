@@ -31,7 +31,8 @@ if(NOT STRATA_FUZZ)
     src/tile_service.cpp
     src/handler.cpp
     src/server_state.cpp
-    src/http_server.cpp)
+    src/http_server.cpp
+    src/ws_ingest.cpp)
   add_library(strata::server ALIAS strata_server)
   target_include_directories(strata_server PUBLIC include)
   target_link_libraries(strata_server

@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "server_state.h"
+#include "ws_ingest.h"
 
 namespace strata::server {
 namespace {
@@ -225,20 +226,25 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (!proto) return SendError(400, proto.error().message, false);
     auto target = ParseTarget(req.target);
     if (!target) return SendError(400, target.error().message, false);
-    if (target->segments != std::vector<std::string>{"ws"})
-      return SendError(404, "WebSockets are served on /ws", false);
+    const bool ingest = target->segments == std::vector<std::string>{"ingest"};
+    if (!ingest && target->segments != std::vector<std::string>{"ws"})
+      return SendError(404, "WebSockets are served on /ws and /ingest", false);
     if (proto->token && !proto->strata_v1)
       return SendError(400, "a bearer subprotocol needs strata.v1 offered too", false);
-    if (state_->ReadsNeedToken()) {
-      std::optional<Principal> who;
-      if (proto->token) who = state_->auth.Authorize(*proto->token);
+    if (state_->ReadsNeedToken() || ingest) {
+      std::optional<Principal> who = Authenticate(req, state_->context);  // a logger's header
+      if (!who && proto->token) who = state_->auth.Authorize(*proto->token);
       if (!who) {
         if (auto t = target->Get("ticket")) who = state_->tickets.Redeem(*t);
       }
       if (!who)
         return SendError(401, "a token (subprotocol bearer.<token>) or a ticket is needed", false);
+      if (ingest && !Allows(who->role, Role::kIngest))
+        return SendError(403, "token '" + who->name + "' has no ingest role", false);
     }
     stream_.expires_never();
+    if (ingest)
+      return StartWsIngest(stream_.release_socket(), header_->release(), state_, proto->strata_v1);
     std::make_shared<WsSession>(stream_.release_socket(), state_)
         ->Run(header_->release(), proto->strata_v1);
   }

@@ -1,0 +1,175 @@
+#include "ws_ingest.h"
+
+#include <boost/asio/post.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "strata/ingest/log_format.h"
+#include "strata/mapping/site_frame.h"
+
+namespace strata::server {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+
+class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
+ public:
+  WsIngestSession(net::ip::tcp::socket&& socket, std::shared_ptr<SharedState> state)
+      : ws_(std::move(socket)),
+        state_(std::move(state)),
+        frame_({state_->service->site().origin_lat_deg, state_->service->site().origin_lon_deg,
+                state_->service->site().origin_h_m}) {}
+
+  void Run(http::request<http::empty_body> req, bool offered_protocol) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(state_->options.max_ws_ingest_frame_bytes);
+    ws_.set_option(
+        websocket::stream_base::decorator([offered_protocol](websocket::response_type& res) {
+          res.set(http::field::server, "strata");
+          if (offered_protocol) res.set(http::field::sec_websocket_protocol, "strata.v1");
+        }));
+    ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
+      if (!ec) self->DoRead();
+    });
+  }
+
+ private:
+  void DoRead() {
+    ws_.async_read(buffer_,
+                   [self = shared_from_this()](beast::error_code ec, size_t) { self->OnRead(ec); });
+  }
+
+  void OnRead(beast::error_code ec) {
+    if (ec) return Finish(false);  // closed or failed: ingest what arrived
+    const bool text = ws_.got_text();
+    const std::string msg = beast::buffers_to_string(buffer_.data());
+    buffer_.consume(buffer_.size());
+    if (text) {
+      const auto j = nlohmann::json::parse(msg, nullptr, false);
+      if (j.is_object() && j.value("type", "") == "end") return Finish(true);
+      Reply(ErrorMessage("text messages on /ingest: only {\"type\":\"end\"}"));
+      return DoRead();
+    }
+    const auto* data = reinterpret_cast<const uint8_t*>(msg.data());
+    if (!out_.is_open()) {  // the header first
+      proto::LogHeader header;
+      if (auto r = ingest::DecodeFrame(data, msg.size(), header, 0); !r) {
+        Reply(ErrorMessage("first frame is not a log header: " + r.error().message));
+        return DoRead();
+      }
+      vehicle_ = header.vehicle_id();
+      std::error_code fec;
+      const auto dir = std::filesystem::path(state_->options.store_dir) / "incoming";
+      std::filesystem::create_directories(dir, fec);
+      path_ = (dir / ("ws-" + std::to_string(++state_->uploads) + "-" + std::to_string(::getpid()) +
+                      ".slog"))
+                  .string();
+      out_.open(path_, std::ios::binary | std::ios::trunc);
+      uint8_t version[4];
+      ingest::StoreLe32(ingest::kLogFormatVersion, version);
+      out_.write(ingest::kLogMagic.data(), ingest::kLogMagic.size());
+      out_.write(reinterpret_cast<const char*>(version), 4);
+      out_.write(msg.data(), static_cast<std::streamsize>(msg.size()));
+      return DoRead();
+    }
+    proto::LogRecord record;
+    if (auto r = ingest::DecodeFrame(data, msg.size(), record, 0); !r) {
+      ++refused_;
+      Reply(ErrorMessage("record " + std::to_string(records_ + refused_) +
+                         " refused: " + r.error().message));
+      return DoRead();
+    }
+    out_.write(msg.data(), static_cast<std::streamsize>(msg.size()));
+    ++records_;
+    if (record.has_pose()) Pose(record);
+    DoRead();
+  }
+
+  /// A pose record to every /ws subscriber, at once.
+  void Pose(const proto::LogRecord& r) {
+    PoseUpdate p;
+    p.vehicle = vehicle_;
+    p.t_s = r.t();
+    const auto& pm = r.pose().p_map_m();
+    const auto& q = r.pose().q_map_body();
+    p.enu_m = {pm.x(), pm.y(), pm.z()};
+    p.q_xyzw = {q.x(), q.y(), q.z(), q.w()};
+    const mapping::Geodetic g = frame_.ToGeodetic({pm.x(), pm.y(), pm.z()});
+    p.lon_deg = g.lon_deg, p.lat_deg = g.lat_deg, p.h_m = g.height_m;
+    state_->Broadcast(std::make_shared<const std::string>(PoseMessage(p)));
+    state_->metrics.IncWsMessages("pose");
+  }
+
+  void Reply(std::string text) {
+    replies_.push_back(std::move(text));
+    if (replies_.size() == 1) WriteNext();
+  }
+  void WriteNext() {
+    ws_.text(true);
+    ws_.async_write(net::buffer(replies_.front()),
+                    [self = shared_from_this()](beast::error_code ec, size_t) {
+                      self->replies_.pop_front();
+                      if (!ec && !self->replies_.empty()) self->WriteNext();
+                      if (!ec && self->replies_.empty() && self->closing_) self->Close();
+                    });
+  }
+  void Close() {
+    ws_.async_close(websocket::close_code::normal,
+                    [self = shared_from_this()](beast::error_code) {});
+  }
+
+  /// The staged log into the pipeline; with `answer`, the result goes back before the close.
+  void Finish(bool answer) {
+    if (finished_) return;
+    finished_ = true;
+    if (!out_.is_open()) {
+      if (answer) {
+        closing_ = true;
+        Reply(ErrorMessage("no log header was sent"));
+      }
+      return;
+    }
+    out_.close();
+    state_->SubmitIngest(path_, [self = shared_from_this(), answer](HttpResponse r) {
+      if (!answer) return;
+      net::post(self->ws_.get_executor(), [self, r = std::move(r)] {
+        nlohmann::json j = nlohmann::json::parse(r.body ? *r.body : "{}", nullptr, false);
+        if (r.status < 300 && j.is_object()) {
+          j["type"] = "ingested";
+          j["records"] = self->records_;
+          j["refused"] = self->refused_;
+        } else {
+          j = {{"type", "error"}, {"status", r.status}, {"detail", j}};
+        }
+        self->closing_ = true;
+        self->Reply(j.dump());
+      });
+    });
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  std::shared_ptr<SharedState> state_;
+  mapping::SiteFrame frame_;
+  beast::flat_buffer buffer_;
+  std::ofstream out_;
+  std::string path_, vehicle_;
+  std::deque<std::string> replies_;
+  uint64_t records_ = 0, refused_ = 0;
+  bool finished_ = false, closing_ = false;
+};
+
+}  // namespace
+
+void StartWsIngest(net::ip::tcp::socket&& socket, http::request<http::empty_body> request,
+                   std::shared_ptr<SharedState> state, bool offered_protocol) {
+  std::make_shared<WsIngestSession>(std::move(socket), std::move(state))
+      ->Run(std::move(request), offered_protocol);
+}
+
+}  // namespace strata::server

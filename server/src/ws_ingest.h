@@ -1,0 +1,25 @@
+/// @file ws_ingest.h
+/// @brief Internal: `WS /ingest`, a vehicle's live record stream (DESIGN.md section 4):
+/// one binary message per frame, the LogHeader first, then LogRecords.
+///
+/// Every valid frame is appended to a staged log file as it arrives (a bad frame is
+/// refused with an error message and skipped; what came before it is kept), pose records
+/// are pushed to /ws subscribers at once as `pose` messages, and when the client sends
+/// the text message {"type":"end"} (or closes) the staged log goes through the same
+/// pipeline as `strata ingest`, on the one writer thread; after "end" the answer is
+/// {"type":"ingested","versions":[...]} (or {"type":"error",...}) before the close.
+#pragma once
+
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/http.hpp>
+#include <memory>
+
+#include "server_state.h"
+
+namespace strata::server {
+
+void StartWsIngest(boost::asio::ip::tcp::socket&& socket,
+                   boost::beast::http::request<boost::beast::http::empty_body> request,
+                   std::shared_ptr<SharedState> state, bool offered_protocol);
+
+}  // namespace strata::server
