@@ -173,7 +173,6 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     integrate();
     if (v_scans == 0) return {};
     mapping::VersionRecord v;
-    v.commit_time_s = Now();
     v.data_t0_s = v_t0;
     v.data_t1_s = v_t1;
     v.vehicle = header.vehicle_id();
@@ -189,6 +188,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     const mapping::ChangeSet changes = volume.TakeChanges();
     auto rows = mapping::UpdateProducts(volume, changes, frame, **store);
     if (!rows) return rows.error();
+    v.commit_time_s = Now();  // after the products: the time the version becomes visible
     auto c = (*store)->Commit(v, volume, changes, std::move(*rows));
     if (!c) return c.error();
     out.versions.push_back(c->id);

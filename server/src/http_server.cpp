@@ -42,7 +42,10 @@ HttpRequest ToRequest(const http::request_header<>& h) {
 class WsSession : public Subscriber, public std::enable_shared_from_this<WsSession> {
  public:
   WsSession(tcp::socket&& socket, std::shared_ptr<SharedState> state)
-      : ws_(std::move(socket)), state_(std::move(state)) {}
+      : ws_(std::move(socket)), state_(std::move(state)) {
+    ++state_->connections;  // a WebSocket counts against max_connections too
+  }
+  ~WsSession() override { --state_->connections; }
 
   template <class Body>
   void Run(http::request<Body> req, bool offered_protocol) {
@@ -64,9 +67,10 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
                    std::shared_ptr<const std::string> unfiltered) override {
     net::post(ws_.get_executor(), [self = shared_from_this(), id, changed, unfiltered] {
       const Subscription& s = self->subscription_;
-      const bool everything = s.layers.empty() && s.min_zoom == 0 &&
-                              s.max_zoom == mapping::kMaxZoom && s.west_deg <= -180 &&
-                              s.east_deg >= 180 && s.south_deg <= -kMaxMercatorLat_deg &&
+      const bool all_layers = s.layers.empty() || (s.WantsLayer("dem") && s.WantsLayer("mesh"));
+      const bool everything = all_layers && s.min_zoom == 0 && s.max_zoom == mapping::kMaxZoom &&
+                              s.west_deg <= -180 && s.east_deg >= 180 &&
+                              s.south_deg <= -kMaxMercatorLat_deg &&
                               s.north_deg >= kMaxMercatorLat_deg;
       if (everything) {
         self->Enqueue(unfiltered);  // the common case: the message serialized once
@@ -186,7 +190,11 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (state_->stopping) return DoClose();
     header_.emplace();
     header_->header_limit(static_cast<uint32_t>(state_->options.max_header_bytes));
-    header_->body_limit(state_->options.max_body_bytes);
+    // Beast checks a Content-Length against the limit as soon as the header is parsed,
+    // before the route (and so its limit) is known: the larger one here, the route's in
+    // OnHeader / StartIngest.
+    header_->body_limit(
+        std::max<uint64_t>(state_->options.max_body_bytes, state_->options.max_ingest_bytes));
     stream_.expires_after(first_ ? state_->options.read_timeout : state_->options.idle_timeout);
     first_ = false;
     idle_ = true;
@@ -200,7 +208,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
         ec == net::error::operation_aborted)
       return DoClose();
     started_ = std::chrono::steady_clock::now();
-    if (ec) return SendError(ec == http::error::header_limit ? 431 : 400, ec.message(), false);
+    if (ec == http::error::header_limit) return SendError(431, ec.message(), false);
+    if (ec == http::error::body_limit) return SendError(413, ec.message(), false);
+    if (ec) return SendError(400, ec.message(), false);
     const auto& h = header_->get();
     const HttpRequest req = ToRequest(h.base());
     keep_alive_ = h.keep_alive();
@@ -208,7 +218,10 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (h.method() == http::verb::post && h.target().starts_with("/api/v1/ingest"))
       return StartIngest(req);
     // Any other request: its (small) body into a string, then the pure handler.
+    if (header_->content_length().value_or(0) > state_->options.max_body_bytes)
+      return SendError(413, "request body too large", false);
     body_.emplace(std::move(*header_));
+    body_->body_limit(state_->options.max_body_bytes);  // a chunked body
     stream_.expires_after(state_->options.read_timeout);
     http::async_read(stream_, buffer_, *body_,
                      beast::bind_front_handler(&HttpSession::OnBody, shared_from_this()));
@@ -254,6 +267,8 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (!who) return SendError(401, "ingest needs a token with the ingest role", false);
     if (!Allows(who->role, Role::kIngest))
       return SendError(403, "token '" + who->name + "' has no ingest role", false);
+    if (header_->content_length().value_or(0) > state_->options.max_ingest_bytes)
+      return SendError(413, "log larger than the ingest limit", false);
     // Streamed to a file in the store (never buffered whole), then the same pipeline as
     // `strata ingest`, on the one writer thread.
     std::error_code fec;
@@ -273,7 +288,12 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   }
 
   void OnIngestBody(beast::error_code ec, size_t) {
-    file_->get().body().file().close(ec);
+    beast::error_code close_ec;  // not `ec`: the read's error must survive the close
+    file_->get().body().file().close(close_ec);
+    if (!ec && close_ec) {
+      std::filesystem::remove(path_);
+      return SendError(500, "cannot stage the upload: " + close_ec.message(), false);
+    }
     if (ec == http::error::body_limit) {
       std::filesystem::remove(path_);
       return SendError(413, "log larger than the ingest limit", false);
@@ -344,16 +364,29 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
 
 struct Server::Impl {
   net::io_context ioc;
+  // Keeps the threads in run() until Stop()'s ioc.stop(): an ingest on the writer thread
+  // holds no I/O, and its answer is posted back to the session when it is done.
+  net::executor_work_guard<net::io_context::executor_type> work{ioc.get_executor()};
   std::shared_ptr<SharedState> state;
   tcp::acceptor acceptor{ioc};
   net::steady_timer poll_timer{ioc};
+  net::steady_timer accept_retry{ioc};
   std::vector<std::thread> threads;
   std::atomic<bool> stopped{false};
   uint16_t port = 0;
 
   void Accept() {
     acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket s) {
-      if (ec) return;  // closed by Stop()
+      if (!acceptor.is_open() || state->stopping) return;  // closed by Stop()
+      if (ec) {
+        // Out of file descriptors or a connection reset before accept: try again shortly,
+        // never stop accepting.
+        accept_retry.expires_after(std::chrono::milliseconds(50));
+        accept_retry.async_wait([this](beast::error_code e) {
+          if (!e) Accept();
+        });
+        return;
+      }
       if (state->connections.load() >= state->options.max_connections) {
         beast::error_code ignored;
         s.close(ignored);  // over the limit: refused at once
@@ -422,6 +455,7 @@ void Server::Stop() {
     beast::error_code ec;
     impl->acceptor.close(ec);
     impl->poll_timer.cancel();
+    impl->accept_retry.cancel();
     impl->state->stopping = true;
     impl->state->CloseAll();  // WebSockets get a close frame
   });

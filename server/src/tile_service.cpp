@@ -256,11 +256,14 @@ Result<std::vector<mapping::VersionRecord>> TileService::Poll() {
     if (*id == before && before > 0) return std::vector<mapping::VersionRecord>();
     auto all = s.Versions();
     if (!all) return all.error();
+    // The latest is the newest version read here (a commit may have landed after
+    // LatestId), so that no version is announced twice.
+    const int64_t newest = all->empty() ? 0 : all->back().id;
     std::vector<mapping::VersionRecord> fresh;
     for (auto& v : *all)
       if (v.id > before) fresh.push_back(std::move(v));
     impl_->RefreshBounds(s);
-    impl_->latest.store(*id);
+    impl_->latest.store(newest);
     return fresh;
   });
 }

@@ -24,7 +24,10 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
       : ws_(std::move(socket)),
         state_(std::move(state)),
         frame_({state_->service->site().origin_lat_deg, state_->service->site().origin_lon_deg,
-                state_->service->site().origin_h_m}) {}
+                state_->service->site().origin_h_m}) {
+    ++state_->connections;
+  }
+  ~WsIngestSession() { --state_->connections; }
 
   void Run(http::request<http::empty_body> req, bool offered_protocol) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
