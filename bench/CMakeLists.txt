@@ -5,3 +5,7 @@ add_executable(tsdf_bench tsdf_bench.cpp)
 target_link_libraries(tsdf_bench PRIVATE strata::mapping strata::ingest strata::sim strata_warnings)
 add_executable(store_bench store_bench.cpp)
 target_link_libraries(store_bench PRIVATE strata::mapping strata_warnings)
+# WebSocket push latency and memory per subscriber of a running `strata serve` (bench/push.sh).
+add_executable(ws_bench ws_bench.cpp)
+target_link_libraries(ws_bench PRIVATE Boost::headers Boost::system Threads::Threads
+                                       nlohmann_json::nlohmann_json strata_warnings)
