@@ -41,7 +41,10 @@ strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
 strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_test.cpp
   server/metrics_test.cpp server/subscription_test.cpp
   LIBS strata::server_core nlohmann_json::nlohmann_json)
-strata_test(server_test SOURCES server/handler_test.cpp
-  LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
 strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
+strata_test(server_test SOURCES server/handler_test.cpp
+  LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
+strata_test(server_live_test SOURCES server/server_live_test.cpp server/server_live_ws_test.cpp
+  LIBS strata::server strata::mapping strata::ingest strata::sim Boost::headers Boost::system
+       Threads::Threads nlohmann_json::nlohmann_json)

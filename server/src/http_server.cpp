@@ -283,6 +283,20 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     file_->get().body().open(path_.c_str(), beast::file_mode::write, ec);
     if (ec) return SendError(500, "cannot stage the upload: " + ec.message(), false);
     stream_.expires_after(state_->options.read_timeout);
+    if (beast::iequals(req.Header("expect"), "100-continue")) {
+      // curl and other uploaders wait for this before sending a large body.
+      static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
+      net::async_write(stream_, net::buffer(kContinue),
+                       [self = shared_from_this()](beast::error_code ec, size_t) {
+                         if (ec) return self->DoClose();
+                         self->ReadIngestBody();
+                       });
+      return;
+    }
+    ReadIngestBody();
+  }
+
+  void ReadIngestBody() {
     http::async_read(stream_, buffer_, *file_,
                      beast::bind_front_handler(&HttpSession::OnIngestBody, shared_from_this()));
   }
@@ -461,8 +475,9 @@ void Server::Stop() {
   });
   // In-flight requests and ingests finish; after the grace period the rest is cut off.
   std::thread([impl] {
-    impl->state->DrainIngest(impl->state->options.shutdown_grace);
+    // One grace period for everything: queued ingests and in-flight requests.
     const auto deadline = std::chrono::steady_clock::now() + impl->state->options.shutdown_grace;
+    impl->state->DrainIngest(impl->state->options.shutdown_grace);
     while (impl->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     impl->ioc.stop();
