@@ -14,6 +14,7 @@ setup:
 build: setup
 	cmake --preset $(PRESET) -DSTRATA_WERROR=ON
 	cmake --build --preset $(PRESET)
+	@if [ -f clients/web/package-lock.json ]; then (cd clients/web && npm run build); fi
 
 # The demo simulates the reference survey and a dig on the same site, ingests both into a
 # store (poses: each log localized by its own navigation records), lists the versions,
@@ -48,9 +49,10 @@ unit: build
 fuzz: setup
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
 
-# Fuzzers first, so that ctest's summary closes the output.
+# Fuzzers and the browser tests first, so that ctest's summary closes the output.
 test: build
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
+	tests/e2e/run.sh $(BUILD)
 	ctest --preset $(PRESET) -j2
 
 bench: build

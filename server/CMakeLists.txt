@@ -30,6 +30,7 @@ if(NOT STRATA_FUZZ)
   add_library(strata_server STATIC
     src/tile_service.cpp
     src/handler.cpp
+    src/api_routes.cpp
     src/server_state.cpp
     src/http_server.cpp
     src/ws_ingest.cpp)

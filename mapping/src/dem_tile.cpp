@@ -179,7 +179,8 @@ Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding) {
   }
 
   auto png = EncodePng(rgb, n, n, 3);
-  if (!png) return MakeError(png.error().code, "tile " + tile.id.ToString() + ": " + png.error().message);
+  if (!png)
+    return MakeError(png.error().code, "tile " + tile.id.ToString() + ": " + png.error().message);
   return png;
 }
 

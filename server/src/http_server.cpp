@@ -338,7 +338,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     body_bytes_ = r.body;
     if (body_bytes_) res->body() = {body_bytes_->data(), body_bytes_->size()};
     res->keep_alive(keep_alive_ && !state_->stopping);
-    res->prepare_payload();
+    if (res->find(http::field::content_length) == res->end()) res->prepare_payload();
     const double s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     state_->metrics.RecordRequest(r.route, r.status, s, body_bytes_ ? body_bytes_->size() : 0);

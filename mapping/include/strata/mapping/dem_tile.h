@@ -51,8 +51,7 @@ void FillFromNeighbours(std::vector<float>& z, int size);
 Result<std::string> EncodeDemPng(const DemTile& tile, DemEncoding encoding);
 /// A PNG of 8-bit pixels, interleaved (RGB with 3 bands, RGBA with 4), rows from the top.
 /// Errors: kInvalidArgument (sizes), kInternal (GDAL).
-Result<std::string> EncodePng(const std::vector<uint8_t>& pixels, int width, int height,
-                              int bands);
+Result<std::string> EncodePng(const std::vector<uint8_t>& pixels, int width, int height, int bands);
 /// GeoTIFF of the tile in EPSG:3857 with its geotransform: band 1 elevation, band 2 count,
 /// band 3 uncertainty, float32, deflate. NaN elevations and sigmas are written as -9999, the
 /// dataset's nodata value; the count band holds 0 where unobserved (a GeoTIFF has one nodata

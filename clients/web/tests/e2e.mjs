@@ -1,0 +1,308 @@
+#!/usr/bin/env node
+// Browser tests of the web client against a running `strata serve --web clients/web/dist`.
+//
+//   STRATA_URL=http://127.0.0.1:8080 node clients/web/tests/e2e.mjs
+//
+// Env: STRATA_URL (server base URL, default http://127.0.0.1:8080), STRATA_ARTIFACTS
+// (screenshot directory, default build/e2e of the repository), CHROMIUM (browser binary,
+// default /usr/bin/chromium: Debian's; playwright-core downloads no browser).
+// Needs a store with at least one version. Prints one line per check and
+// "N passed, N failed"; exits 1 if any check failed.
+
+import { mkdirSync } from 'node:fs';
+import { dirname, join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const base = (process.env.STRATA_URL ?? 'http://127.0.0.1:8080').replace(/\/*$/, '/');
+const artifacts = resolve(process.env.STRATA_ARTIFACTS ?? join(here, '..', '..', '..', 'build', 'e2e'));
+const executablePath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+mkdirSync(artifacts, { recursive: true });
+
+const t0 = Date.now();
+const results = [];
+const consoleErrors = [];
+
+async function api(path) {
+  const res = await fetch(new URL(path, base));
+  if (!res.ok) throw new Error(`GET ${path}: ${res.status} ${await res.text()}`);
+  return res.json();
+}
+
+async function check(name, fn) {
+  const start = Date.now();
+  try {
+    const note = await fn();
+    results.push({ name, ok: true, ms: Date.now() - start, note });
+    console.log(`PASS ${name} (${((Date.now() - start) / 1000).toFixed(1)} s)${note ? `: ${note}` : ''}`);
+  } catch (e) {
+    results.push({ name, ok: false, ms: Date.now() - start, note: e.message });
+    console.log(`FAIL ${name} (${((Date.now() - start) / 1000).toFixed(1)} s): ${e.message}`);
+  }
+}
+
+function assert(cond, msg) {
+  if (!cond) throw new Error(msg);
+}
+
+/** Distinct colours and the share of pixels unlike the top-left one, of a PNG screenshot. */
+async function analyse(page, png) {
+  return page.evaluate(async (b64) => {
+    const blob = await (await fetch(`data:image/png;base64,${b64}`)).blob();
+    const bmp = await createImageBitmap(blob);
+    const c = new OffscreenCanvas(bmp.width, bmp.height);
+    const ctx = c.getContext('2d');
+    ctx.drawImage(bmp, 0, 0);
+    const d = ctx.getImageData(0, 0, bmp.width, bmp.height).data;
+    const colours = new Set();
+    let differ = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      colours.add(((d[i] >> 3) << 10) | ((d[i + 1] >> 3) << 5) | (d[i + 2] >> 3));
+      if (Math.abs(d[i] - d[0]) + Math.abs(d[i + 1] - d[1]) + Math.abs(d[i + 2] - d[2]) > 24) differ++;
+    }
+    return { colours: colours.size, differ: differ / (d.length / 4), w: bmp.width, h: bmp.height };
+  }, png.toString('base64'));
+}
+
+async function withTimeout(p, ms, what) {
+  let timer;
+  const t = new Promise((_, rej) => (timer = setTimeout(() => rej(new Error(`timed out after ${ms / 1000} s: ${what}`)), ms)));
+  try {
+    return await Promise.race([p, t]);
+  } finally {
+    clearTimeout(timer);
+  }
+}
+
+const browser = await chromium.launch({
+  executablePath,
+  headless: true,
+  // Software WebGL (no GPU here or in CI).
+  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist'],
+});
+const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+const page = await context.newPage();
+page.on('console', (m) => {
+  if (m.type() === 'error') consoleErrors.push(`console: ${m.text()} (${m.location()?.url ?? ''})`);
+});
+page.on('pageerror', (e) => consoleErrors.push(`page error: ${e.message}`));
+const tileResponses = [];
+page.on('response', (r) => {
+  const u = r.url();
+  if (u.includes('/tiles/')) tileResponses.push({ url: u, status: r.status(), type: r.headers()['content-type'] ?? '' });
+});
+
+const site = await api('api/v1/site');
+const versions = (await api('api/v1/versions?limit=500')).versions;
+console.log(`e2e: ${base} site ${site.name}, ${versions.length} versions, artifacts in ${artifacts}`);
+
+async function emptyStoreChecks() {
+  for (const tab of ['3d', 'map', 'audit']) {
+    await check(`empty store: ${tab} view says there are no versions yet`, async () => {
+      await page.goto(`${base}#${tab}`);
+      await page.waitForFunction(() => window.strata?.site, null, { timeout: 15000, polling: 250 });
+      const text = page.locator(`#view-${tab} .view-message`);
+      await text.waitFor({ state: 'visible', timeout: 10000 });
+      const t = await text.textContent();
+      assert(/no versions yet/i.test(t), `message: ${t}`);
+      await page.screenshot({ path: join(artifacts, `empty-${tab}.png`) });
+      return t.trim();
+    });
+  }
+}
+
+async function errorCheck() {
+  // Last: it provokes a 500 on purpose (its console line would fail the check above).
+  await check('server errors are shown plainly (status, code, message)', async () => {
+    await page.setViewportSize({ width: 1280, height: 800 });
+    await page.route('**/api/v1/diff?*', (route) =>
+      route.fulfill({ status: 500, contentType: 'application/json', body: JSON.stringify({ error: { status: 500, code: 'internal error', message: 'e2e: simulated failure' } }) }),
+    );
+    await page.click('#tab-audit');
+    await page.click('#diff-run');
+    const box = page.locator('#diff-stats .error');
+    await box.waitFor({ timeout: 10000 });
+    const t = await box.textContent();
+    assert(t.includes('500') && t.includes('internal error') && t.includes('e2e: simulated failure'), `error box: ${t}`);
+    await page.screenshot({ path: join(artifacts, 'audit-error.png') });
+    await page.unroute('**/api/v1/diff?*');
+    return t;
+  });
+}
+
+try {
+  if (!versions.length) {
+    await emptyStoreChecks();
+    await check('no console errors', async () => {
+      assert(consoleErrors.length === 0, consoleErrors.join('\n'));
+      return '';
+    });
+    throw new Error('__done__');
+  }
+  await check('3d view loads DEM tiles and renders terrain', async () => {
+    await page.goto(`${base}#3d`);
+    await page.waitForFunction(() => window.strata?.site?.bounds, null, { timeout: 15000, polling: 250 });
+    const view = await page.evaluateHandle(() => window.strata.views['3d']);
+    await withTimeout(page.evaluate((v) => v.idle(), view), 30000, '3D tiles');
+    const s = await page.evaluate((v) => v.stats(), view);
+    assert(s.selected.length > 0, 'no tile shown');
+    assert(s.failures === 0, `${s.failures} tile requests failed`);
+    await page.waitForTimeout(300); // a frame after the last tile
+    const shot = await page.locator('#canvas3d').screenshot({ path: join(artifacts, '3d.png') });
+    const a = await analyse(page, shot);
+    assert(a.colours > 50 && a.differ > 0.15, `canvas looks empty: ${a.colours} colours, ${(a.differ * 100).toFixed(0)}% non-background`);
+    return `${s.selected.length} tiles shown (z ${s.zooms.join(',')}), ${s.requests} tile requests, ${a.colours} colours, ${(a.differ * 100).toFixed(0)}% terrain`;
+  });
+
+  await check('3d live refresh re-fetches only the changed loaded tiles; poses draw', async () => {
+    const view = await page.evaluateHandle(() => window.strata.views['3d']);
+    const before = await page.evaluate((v) => v.stats(), view);
+    const loaded = before.selected.slice(0, 2).map((k) => k.split('/').map(Number));
+    const notLoaded = [[site.zooms[1], 0, 0]];
+    const latest = site.latest_version;
+    await page.evaluate(
+      ([changed, id]) => window.strata.live.inject({ type: 'version', id, changed: { dem: changed } }),
+      [[...loaded, ...notLoaded], latest],
+    );
+    await withTimeout(page.evaluate((v) => v.idle(), view), 15000, '3D refresh');
+    const after = await page.evaluate((v) => v.stats(), view);
+    const refreshed = after.refreshed.slice(before.refreshed.length);
+    const want = loaded.map((t) => t.join('/'));
+    assert(JSON.stringify(refreshed.sort()) === JSON.stringify(want.sort()), `refreshed ${refreshed} != ${want}`);
+    assert(after.requests - before.requests === want.length, `${after.requests - before.requests} requests for ${want.length} tiles`);
+    // Poses: a vehicle moving across the site at mid depth.
+    const mid = after.range ? (after.range.min + after.range.max) / 2 : -10;
+    for (let i = 0; i < 20; i++) {
+      const a = (i / 19) * Math.PI;
+      await page.evaluate(
+        (m) => window.strata.live.inject(m),
+        { type: 'pose', vehicle: 'e2e-rov', t: 1e9 + i, lon: site.origin.lon_deg, lat: site.origin.lat_deg, h: mid, enu: [-30 + 3 * i, 10 * Math.sin(a), mid], q: [0, 0, Math.sin(0.3), Math.cos(0.3)] },
+      );
+    }
+    const s = await page.evaluate((v) => v.stats(), view);
+    assert(s.vehicles.length === 1 && s.vehicles[0].trail === 20, `vehicles ${JSON.stringify(s.vehicles)}`);
+    await page.waitForTimeout(300);
+    await page.locator('#canvas3d').screenshot({ path: join(artifacts, '3d-poses.png') });
+    return `refreshed ${refreshed.join(' ')}; pose trail of ${s.vehicles[0].trail} points`;
+  });
+
+  await check('3d mesh tiles: GLB (Draco) where the server has them, 204 skipped', async () => {
+    const view = await page.evaluateHandle(() => window.strata.views['3d']);
+    const seen = tileResponses.length;
+    await page.locator('#mesh3d').check();
+    await withTimeout(page.evaluate((v) => v.idle(), view), 20000, 'mesh tiles');
+    const s = await page.evaluate((v) => v.stats(), view);
+    const glb = tileResponses.slice(seen).filter((t) => t.url.includes('/tiles/mesh/'));
+    const ok = glb.filter((t) => t.status === 200).length, none = glb.filter((t) => t.status === 204).length;
+    assert(glb.length > 0 && ok + none === glb.length, `mesh responses ${JSON.stringify(glb.map((t) => t.status))}`);
+    assert(s.mesh.errors === 0, `${s.mesh.errors} mesh tiles failed to decode`);
+    assert(s.mesh.shown <= ok, `shown ${s.mesh.shown} of ${ok}`);
+    await page.waitForTimeout(300);
+    await page.locator('#canvas3d').screenshot({ path: join(artifacts, '3d-mesh.png') });
+    await page.locator('#mesh3d').uncheck();
+    await withTimeout(page.evaluate((v) => v.idle(), view), 10000, 'mesh off');
+    return `${glb.length} mesh requests: ${ok} GLB decoded, ${none} x 204 (DEM kept); ${s.mesh.shown} shown`;
+  });
+
+  await check('map view: raster-dem source loads, map idle, no error events', async () => {
+    await page.click('#tab-map');
+    await page.waitForFunction(() => window.strata.views.map.sm, null, { timeout: 10000, polling: 250 });
+    const r = await withTimeout(
+      page.evaluate(async () => {
+        const sm = window.strata.views.map.sm;
+        await sm.ready;
+        await new Promise((res) => (sm.map.loaded() && sm.map.areTilesLoaded() ? res() : sm.map.once('idle', res)));
+        return { dem: sm.map.isSourceLoaded('dem'), relief: sm.map.isSourceLoaded('relief'), errors: sm.errors, zoom: sm.map.getZoom(), tiles: sm.map.style.sourceCaches.dem.getIds().length };
+      }),
+      30000,
+      'map idle',
+    );
+    assert(r.dem && r.relief, `sources not loaded: ${JSON.stringify(r)}`);
+    assert(r.errors.length === 0, `map errors: ${r.errors.join('; ')}`);
+    assert(r.tiles > 0, 'no raster-dem tile');
+    const shot = await page.locator('#map2d').screenshot({ path: join(artifacts, 'map.png') });
+    const a = await analyse(page, shot);
+    assert(a.colours > 50 && a.differ > 0.1, `map looks empty: ${a.colours} colours`);
+    const pngs = tileResponses.filter((t) => t.url.includes('/tiles/dem/') && t.url.includes('.png') && t.status === 200).length;
+    return `zoom ${r.zoom.toFixed(1)}, ${r.tiles} raster-dem tiles, ${pngs} Terrarium PNGs fetched so far, ${a.colours} colours`;
+  });
+
+  await check('audit view lists the versions with their verification status', async () => {
+    await page.click('#tab-audit');
+    await page.waitForFunction(() => window.strata.views.audit, null, { timeout: 10000, polling: 250 });
+    await withTimeout(page.evaluate(() => window.strata.views.audit.loaded()), 30000, 'versions and verify');
+    const rows = await page.locator('#versions-table tbody tr').count();
+    assert(rows === versions.length, `${rows} rows for ${versions.length} versions`);
+    const ids = await page.locator('#versions-table tbody tr').evaluateAll((trs) => trs.map((tr) => Number(tr.dataset.version)));
+    assert(JSON.stringify(ids.slice().sort((a, b) => a - b)) === JSON.stringify(versions.map((v) => v.id)), `ids ${ids}`);
+    const verify = await api('api/v1/verify');
+    const status = await page.locator('#versions-table tbody td.verified').allTextContents();
+    if (verify.ok) assert(status.every((s) => s.includes('verified')), `status ${status}`);
+    const hash = await page.locator(`#versions-table tr[data-version="${versions[0].id}"] td.hash`).textContent();
+    assert(versions[0].hash.startsWith(hash), `short hash ${hash}`);
+    await page.screenshot({ path: join(artifacts, 'audit-versions.png') });
+    return `${rows} versions, verify ok=${verify.ok}`;
+  });
+
+  await check('audit diff: overlay of two versions, cut volume equals /api/v1/diff', async () => {
+    const from = versions[0].id, to = versions[versions.length - 1].id;
+    await page.locator(`input[name="diff-from"][value="${from}"]`).check();
+    await page.locator(`input[name="diff-to"][value="${to}"]`).check();
+    await page.click('#diff-run');
+    const cell = page.locator('[data-stat="cut_m3"]');
+    await cell.waitFor({ timeout: 45000 });
+    const shown = Number(await cell.getAttribute('data-value'));
+    const text = await cell.textContent();
+    const d = await api(`api/v1/diff?from=${from}&to=${to}`);
+    assert(shown === d.cut_m3, `UI cut ${shown} != API ${d.cut_m3}`);
+    const expected = new Intl.NumberFormat('en-US', { minimumFractionDigits: 1, maximumFractionDigits: 1 }).format(d.cut_m3);
+    assert(text.includes(expected), `cut text "${text}" lacks ${expected}`);
+    const area = Number(await page.locator('[data-stat="area_m2"]').getAttribute('data-value'));
+    assert(area === d.area_m2, `area ${area} != ${d.area_m2}`);
+    const r = await withTimeout(
+      page.evaluate(async () => {
+        const sm = window.strata.views.audit.sm;
+        await sm.ready;
+        await new Promise((res) => (sm.map.loaded() && sm.map.areTilesLoaded() ? res() : sm.map.once('idle', res)));
+        return { diff: !!sm.map.getLayer('diff') && sm.map.isSourceLoaded('diff'), errors: sm.errors };
+      }),
+      30000,
+      'audit map idle',
+    );
+    assert(r.diff, 'diff overlay not loaded');
+    assert(r.errors.length === 0, `map errors: ${r.errors.join('; ')}`);
+    const diffTiles = tileResponses.filter((t) => t.url.includes('/tiles/diff/') && t.status === 200 && t.type.startsWith('image/png'));
+    assert(diffTiles.length > 0, 'no diff tile fetched');
+    assert(await page.locator('#diff-legend').isVisible(), 'no legend');
+    await page.screenshot({ path: join(artifacts, 'audit.png') });
+    return `${from} -> ${to}: cut ${expected} m3 (API ${d.cut_m3}), ${diffTiles.length} diff tiles`;
+  });
+
+  await check('tablet width: audit stacks without horizontal overflow', async () => {
+    await page.setViewportSize({ width: 820, height: 1180 });
+    await page.waitForTimeout(400);
+    const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+    assert(overflow <= 0, `page is ${overflow}px wider than the viewport`);
+    await page.screenshot({ path: join(artifacts, 'audit-tablet.png') });
+    await page.click('#tab-3d');
+    await page.waitForTimeout(500);
+    await page.screenshot({ path: join(artifacts, '3d-tablet.png') });
+    return 'ok';
+  });
+
+  await check('no console errors', async () => {
+    assert(consoleErrors.length === 0, consoleErrors.join('\n'));
+    return '';
+  });
+  await errorCheck();
+} catch (e) {
+  if (e.message !== '__done__') throw e;
+} finally {
+  await browser.close();
+}
+
+const failed = results.filter((r) => !r.ok).length;
+console.log(`e2e: ${((Date.now() - t0) / 1000).toFixed(1)} s, screenshots in ${artifacts}`);
+console.log(`${results.length - failed} passed, ${failed} failed`);
+process.exit(failed ? 1 : 0);

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# End-to-end browser tests of the web app (clients/web/tests/e2e.mjs: Playwright-core
+# driving Debian's /usr/bin/chromium headless) against a real `strata serve` on the
+# simulated `small` site. Screenshots: build/e2e/ (the CI artifacts).
+#   tests/e2e/run.sh [BUILD_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+build=${1:-build/release}
+S="$build/apps/strata"
+[ -f clients/web/dist/index.html ] || { echo "e2e: clients/web/dist missing (make build)"; exit 1; }
+dir=$(mktemp -d)
+pid=
+cleanup() {
+  [ -n "$pid" ] && kill "$pid" 2>/dev/null && wait "$pid" 2>/dev/null
+  rm -rf "$dir"
+}
+trap cleanup EXIT
+"$S" simulate --scenario small --out "$dir/sim" >/dev/null
+"$S" ingest "$dir/sim/survey.slog" --store "$dir/store" --poses "$dir/sim/truth/trajectory.tum" \
+  --version-every 45 >/dev/null
+port=$((18200 + RANDOM % 500))
+"$S" serve --store "$dir/store" --bind "127.0.0.1:$port" --web clients/web/dist >"$dir/serve.log" 2>&1 &
+pid=$!
+for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+mkdir -p build/e2e
+STRATA_URL="http://127.0.0.1:$port" STRATA_ARTIFACTS=build/e2e node clients/web/tests/e2e.mjs
