@@ -8,6 +8,7 @@ add_executable(strata
   cmd_eval.cpp
   cmd_localize.cpp
   cmd_export.cpp
-  cmd_serve.cpp)
-target_link_libraries(strata PRIVATE strata::server strata::ingest strata::log strata::mapping strata::sim
-  CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt strata_warnings)
+  cmd_serve.cpp
+  cmd_client.cpp)
+target_link_libraries(strata PRIVATE strata::server strata::client strata::ingest strata::log strata::mapping strata::sim
+  CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt Boost::headers strata_warnings)

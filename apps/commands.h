@@ -43,5 +43,7 @@ void RegisterStoreCommands(CLI::App& app);
 void RegisterEvalCommands(CLI::App& app);
 /// `strata serve`, `strata token add`.
 void RegisterServeCommands(CLI::App& app);
+/// `strata fetch`, `strata watch` (clients/cpp).
+void RegisterClientCommands(CLI::App& app);
 
 }  // namespace strata::apps

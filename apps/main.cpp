@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   strata::apps::RegisterLocalizeCommand(app);
   strata::apps::RegisterExportCommands(app);
   strata::apps::RegisterServeCommands(app);
+  strata::apps::RegisterClientCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

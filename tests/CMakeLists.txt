@@ -45,6 +45,12 @@ strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
 strata_test(server_test SOURCES server/handler_test.cpp
   LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
+strata_test(client_test SOURCES clients/client_live_test.cpp
+  LIBS strata::client strata::server strata::mapping strata::ingest strata::sim Boost::headers
+       Boost::system Threads::Threads nlohmann_json::nlohmann_json)
+target_compile_definitions(client_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")
+add_dependencies(client_test strata)
+
 strata_test(server_live_test SOURCES server/server_live_test.cpp server/server_live_ws_test.cpp
   LIBS strata::server strata::mapping strata::ingest strata::sim Boost::headers Boost::system
        Threads::Threads nlohmann_json::nlohmann_json)

@@ -18,9 +18,16 @@ trap cleanup EXIT
 "$S" simulate --scenario small --out "$dir/sim" >/dev/null
 "$S" ingest "$dir/sim/survey.slog" --store "$dir/store" --poses "$dir/sim/truth/trajectory.tum" \
   --version-every 45 >/dev/null
+# A second survey of the site, which e2e.mjs POSTs to the running server (live refresh).
+"$S" simulate --scenario small --base "$dir/sim" --seed 2 --out "$dir/sim2" >/dev/null
+# An ingest token; reads stay open (the file's "read": "open").
+token=$("$S" token add --file "$dir/tokens.json" --name e2e --role ingest 2>"$dir/token.err") ||
+  { cat "$dir/token.err"; exit 1; }
 port=$((18200 + RANDOM % 500))
-"$S" serve --store "$dir/store" --bind "127.0.0.1:$port" --web clients/web/dist >"$dir/serve.log" 2>&1 &
+"$S" serve --store "$dir/store" --bind "127.0.0.1:$port" --web clients/web/dist --auth "$dir/tokens.json" \
+  >"$dir/serve.log" 2>&1 &
 pid=$!
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
 mkdir -p build/e2e
-STRATA_URL="http://127.0.0.1:$port" STRATA_ARTIFACTS=build/e2e node clients/web/tests/e2e.mjs
+STRATA_URL="http://127.0.0.1:$port" STRATA_ARTIFACTS=build/e2e STRATA_INGEST_TOKEN="$token" \
+  STRATA_INGEST_LOG="$dir/sim2/survey.slog" node clients/web/tests/e2e.mjs

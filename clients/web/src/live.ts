@@ -34,6 +34,8 @@ export class Live {
   status: LiveStatus = 'offline';
   /** how many times the socket opened (a reopen means messages may have been missed) */
   opens = 0;
+  /** ids of the last `version` messages the server sent, oldest first (at most 100; tests, diagnostics) */
+  readonly versionIds: number[] = [];
   private ws: WebSocket | null = null;
   private handlers = new Set<Handler>();
   private statusHandlers = new Set<(s: LiveStatus, reopened: boolean) => void>();
@@ -93,7 +95,13 @@ export class Live {
       } catch {
         return;
       }
-      if (m && typeof m === 'object' && 'type' in m) this.dispatch(m as LiveMessage);
+      if (!m || typeof m !== 'object' || !('type' in m)) return;
+      const msg = m as LiveMessage;
+      if (msg.type === 'version') {
+        this.versionIds.push(msg.id);
+        if (this.versionIds.length > 100) this.versionIds.shift();
+      }
+      this.dispatch(msg);
     };
     ws.onclose = () => {
       window.clearInterval(this.pingTimer);

@@ -1032,6 +1032,8 @@ export class View3D {
     return {
       version: this.version,
       selected: this.selected.map((t) => t.key),
+      // what a `version` message re-fetches of its tiles: the loaded ones, shown or cached
+      loaded: [...this.tiles.values()].filter((t) => t.state === 'ready' || t.state === 'empty' || t.state === 'error').map((t) => t.key),
       zooms: [...new Set(this.selected.map((t) => t.id.z))].sort(),
       byState,
       requests: this.requests,

@@ -5,11 +5,13 @@
 //
 // Env: STRATA_URL (server base URL, default http://127.0.0.1:8080), STRATA_ARTIFACTS
 // (screenshot directory, default build/e2e of the repository), CHROMIUM (browser binary,
-// default /usr/bin/chromium: Debian's; playwright-core downloads no browser).
+// default /usr/bin/chromium: Debian's; playwright-core downloads no browser),
+// STRATA_INGEST_TOKEN (a token with the ingest role) and STRATA_INGEST_LOG (a second survey
+// of the site, POSTed to /api/v1/ingest by the live refresh check; tests/e2e/run.sh sets both).
 // Needs a store with at least one version. Prints one line per check and
 // "N passed, N failed"; exits 1 if any check failed.
 
-import { mkdirSync } from 'node:fs';
+import { mkdirSync, readFileSync } from 'node:fs';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
@@ -18,6 +20,8 @@ const here = dirname(fileURLToPath(import.meta.url));
 const base = (process.env.STRATA_URL ?? 'http://127.0.0.1:8080').replace(/\/*$/, '/');
 const artifacts = resolve(process.env.STRATA_ARTIFACTS ?? join(here, '..', '..', '..', 'build', 'e2e'));
 const executablePath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const ingestToken = process.env.STRATA_INGEST_TOKEN ?? '';
+const ingestLog = process.env.STRATA_INGEST_LOG ?? '';
 mkdirSync(artifacts, { recursive: true });
 
 const t0 = Date.now();
@@ -94,7 +98,7 @@ page.on('response', (r) => {
 });
 
 const site = await api('api/v1/site');
-const versions = (await api('api/v1/versions?limit=500')).versions;
+let versions = (await api('api/v1/versions?limit=500')).versions; // re-read after the ingest
 console.log(`e2e: ${base} site ${site.name}, ${versions.length} versions, artifacts in ${artifacts}`);
 
 async function emptyStoreChecks() {
@@ -155,22 +159,48 @@ try {
     return `${s.selected.length} tiles shown (z ${s.zooms.join(',')}), ${s.requests} tile requests, ${a.colours} colours, ${(a.differ * 100).toFixed(0)}% terrain`;
   });
 
-  await check('3d live refresh re-fetches only the changed loaded tiles; poses draw', async () => {
+  await check('3d live refresh: a real ingest re-fetches only the changed loaded tiles; poses draw', async () => {
+    assert(ingestToken && ingestLog, 'STRATA_INGEST_TOKEN and STRATA_INGEST_LOG are not set (tests/e2e/run.sh sets them)');
     const view = await page.evaluateHandle(() => window.strata.views['3d']);
+    await page.waitForFunction(() => window.strata.live.status === 'live', null, { timeout: 10000, polling: 100 });
+    await withTimeout(page.evaluate((v) => v.idle(), view), 15000, '3D idle before the ingest');
     const before = await page.evaluate((v) => v.stats(), view);
-    const loaded = before.selected.slice(0, 2).map((k) => k.split('/').map(Number));
-    const notLoaded = [[site.zooms[1], 0, 0]];
-    const latest = site.latest_version;
-    await page.evaluate(
-      ([changed, id]) => window.strata.live.inject({ type: 'version', id, changed: { dem: changed } }),
-      [[...loaded, ...notLoaded], latest],
-    );
-    await withTimeout(page.evaluate((v) => v.idle(), view), 15000, '3D refresh');
+    const seen = tileResponses.length;
+    const res = await fetch(new URL('api/v1/ingest', base), {
+      method: 'POST',
+      headers: { Authorization: `Bearer ${ingestToken}`, 'Content-Type': 'application/octet-stream' },
+      body: readFileSync(ingestLog),
+    });
+    const body = await res.text();
+    assert(res.status === 201, `POST api/v1/ingest: ${res.status} ${body}`);
+    const ids = JSON.parse(body).versions;
+    assert(ids.length > 0 && ids.every((id) => id > site.latest_version), `new versions ${JSON.stringify(ids)}`);
+    await page.waitForFunction((want) => want.every((id) => window.strata.live.versionIds.includes(id)), ids, { timeout: 15000, polling: 100 });
+    await withTimeout(page.evaluate((v) => v.idle(), view), 30000, '3D refresh');
     const after = await page.evaluate((v) => v.stats(), view);
-    const refreshed = after.refreshed.slice(before.refreshed.length);
-    const want = loaded.map((t) => t.join('/'));
-    assert(JSON.stringify(refreshed.sort()) === JSON.stringify(want.sort()), `refreshed ${refreshed} != ${want}`);
+    const latest = Math.max(...ids);
+    assert(after.version === latest, `3D view at v${after.version}, not v${latest}`);
+    // What the new versions changed (the view re-fetches a tile whose DEM or mesh changed).
+    const changed = new Set();
+    let demChanged = 0;
+    for (const id of ids) {
+      const c = (await api(`api/v1/versions/${id}/changes`)).changed;
+      demChanged += (c.dem ?? []).length;
+      for (const [z, x, y] of [...(c.dem ?? []), ...(c.mesh ?? [])]) changed.add(`${z}/${x}/${y}`);
+    }
+    const want = before.loaded.filter((k) => changed.has(k)).sort();
+    const shown = before.selected.filter((k) => changed.has(k));
+    assert(shown.length > 0, `the ingest changed none of the ${before.selected.length} shown tiles`);
+    assert(changed.size > want.length, 'every changed tile was loaded: nothing shows that the others are not fetched');
+    const refreshed = after.refreshed.slice(before.refreshed.length).sort();
+    assert(JSON.stringify(refreshed) === JSON.stringify(want), `refreshed ${refreshed} != ${want}`);
     assert(after.requests - before.requests === want.length, `${after.requests - before.requests} requests for ${want.length} tiles`);
+    // On the network too: since the ingest, exactly those DEM tiles, at the new version.
+    const fetched = tileResponses.slice(seen).filter((t) => /\/tiles\/dem\/\d+\/\d+\/\d+\.png\?/.test(t.url));
+    const keys = fetched.map((t) => new URL(t.url).pathname.replace(/^.*\/tiles\/dem\/|\.png$/g, '')).sort();
+    assert(JSON.stringify(keys) === JSON.stringify(want), `fetched ${keys} != ${want}`);
+    const bad = fetched.filter((t) => t.status !== 200 || new URL(t.url).searchParams.get('v') !== String(latest));
+    assert(bad.length === 0, `tile responses ${bad.map((t) => `${t.status} ${t.url}`).join(', ')}`);
     // Poses: a vehicle moving across the site at mid depth.
     const mid = after.range ? (after.range.min + after.range.max) / 2 : -10;
     for (let i = 0; i < 20; i++) {
@@ -184,7 +214,10 @@ try {
     assert(s.vehicles.length === 1 && s.vehicles[0].trail === 20, `vehicles ${JSON.stringify(s.vehicles)}`);
     await page.waitForTimeout(300);
     await page.locator('#canvas3d').screenshot({ path: join(artifacts, '3d-poses.png') });
-    return `refreshed ${refreshed.join(' ')}; pose trail of ${s.vehicles[0].trail} points`;
+    return (
+      `v${ids.join(',v')} changed ${demChanged} DEM tiles (${changed.size} in all); re-fetched the ${want.length} loaded ` +
+      `(${shown.length} of ${before.selected.length} shown), not the ${changed.size - want.length} others; pose trail of ${s.vehicles[0].trail} points`
+    );
   });
 
   await check('3d mesh tiles: GLB (Draco) where the server has them, 204 skipped', async () => {
@@ -232,6 +265,15 @@ try {
     await page.click('#tab-audit');
     await page.waitForFunction(() => window.strata.views.audit, null, { timeout: 10000, polling: 250 });
     await withTimeout(page.evaluate(() => window.strata.views.audit.loaded()), 30000, 'versions and verify');
+    // The live ingest added versions: the view lists them a second after its WS message.
+    versions = (await api('api/v1/versions?limit=500')).versions;
+    await page
+      .waitForFunction(
+        (n) => document.querySelectorAll('#versions-table tbody tr').length === n && !/not checked yet/.test(document.querySelector('#versions-table tbody')?.textContent ?? ''),
+        versions.length,
+        { timeout: 30000, polling: 250 },
+      )
+      .catch(() => {}); // the assertions below say what is wrong
     const rows = await page.locator('#versions-table tbody tr').count();
     assert(rows === versions.length, `${rows} rows for ${versions.length} versions`);
     const ids = await page.locator('#versions-table tbody tr').evaluateAll((trs) => trs.map((tr) => Number(tr.dataset.version)));
