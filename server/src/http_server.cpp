@@ -162,6 +162,13 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   bool writing_ = false, closing_ = false, joined_ = false;
 };
 
+/// Routes whose answer can take seconds the first time (they reconstruct versions or
+/// hash every row): diffs, diff tiles and verification.
+bool IsSlowRoute(const std::string& target) {
+  return target.starts_with("/api/v1/diff") || target.starts_with("/tiles/diff/") ||
+         target.starts_with("/api/v1/verify");
+}
+
 /// One HTTP connection: reads a header, then its body (a string, or a file for an
 /// ingest), answers with HandleRequest, or hands the socket to a WebSocket session.
 class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession> {
@@ -230,8 +237,23 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   void OnBody(beast::error_code ec, size_t) {
     if (ec == http::error::body_limit) return SendError(413, "request body too large", false);
     if (ec) return DoClose();
-    const HttpRequest req = ToRequest(body_->get().base());
-    Send(HandleRequest(req, state_->context));
+    HttpRequest req = ToRequest(body_->get().base());
+    if (!IsSlowRoute(req.target) || !state_->run_slow)
+      return Send(HandleRequest(req, state_->context));
+    // Seconds of work (reconstructing two versions for a diff, hashing every row): on
+    // the pool, the answer posted back to this connection's strand. The connection reads
+    // nothing more meanwhile, so pipelined answers stay in order.
+    if (state_->slow_requests.fetch_add(1) >= SharedState::kMaxSlowRequests) {
+      --state_->slow_requests;
+      return Send(
+          ErrorResponse(503, "too many diff and verify requests in progress; retry later", "busy"));
+    }
+    state_->run_slow([self = shared_from_this(), req = std::move(req)] {
+      HttpResponse r = HandleRequest(req, self->state_->context);
+      --self->state_->slow_requests;
+      net::post(self->stream_.get_executor(),
+                [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
+    });
   }
 
   void Upgrade(const HttpRequest& req) {
@@ -388,6 +410,8 @@ struct Server::Impl {
   std::vector<std::thread> threads;
   std::atomic<bool> stopped{false};
   uint16_t port = 0;
+  // Slow routes (IsSlowRoute). Last, so that it is joined before anything else goes.
+  net::thread_pool slow_pool{2};
 
   void Accept() {
     acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket s) {
@@ -433,6 +457,9 @@ Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   if (!state) return state.error();
   auto impl = std::make_shared<Impl>();
   impl->state = *state;
+  impl->state->run_slow = [raw = impl.get()](std::function<void()> job) {
+    net::post(raw->slow_pool, std::move(job));
+  };
   const auto colon = options.bind.rfind(':');
   if (colon == std::string::npos)
     return MakeError(ErrorCode::kInvalidArgument, "--bind must be host:port, not " + options.bind);

@@ -63,6 +63,13 @@ class SharedState {
 
   bool ReadsNeedToken() const { return auth.read_access() == ReadAccess::kToken; }
 
+  /// Runs a job off the I/O threads, on the server's pool for slow routes (diffs,
+  /// verification), so that they never hold up tile requests. Set by the server.
+  std::function<void(std::function<void()>)> run_slow;
+  /// Slow requests queued or running; beyond kMaxSlowRequests new ones get a 503.
+  std::atomic<int> slow_requests{0};
+  static constexpr int kMaxSlowRequests = 64;
+
   void Join(std::weak_ptr<Subscriber> s);
   void Leave(Subscriber* s);
   /// Sends `message` to every subscriber (a pose).

@@ -244,5 +244,30 @@ TEST_F(LiveServer, HundredPipelinedRequestsAnsweredInOrder) {
   }
 }
 
+TEST_F(LiveServer, ATileIsAnsweredWhileADiffIsComputed) {
+  ServerOptions o;
+  o.threads = 1;  // one I/O thread: a diff computed on it would hold every tile up
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  Client diff(server->port()), tiles(server->port());
+  const auto tile = CentreTile(json::parse(tiles.Get("/tiles/dem.json").body()));
+  const auto t0 = std::chrono::steady_clock::now();
+  auto since = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  // The first diff of two versions reconstructs both: hundreds of milliseconds.
+  diff.Write(Request(http::verb::get, "/api/v1/diff?from=1&to=" + std::to_string(versions_)));
+  std::this_thread::sleep_for(30ms);
+  const Response t = tiles.Get(DemTarget(tile, "png", "?v=1"));
+  const double tile_s = since();
+  const Response d = diff.Read();
+  const double diff_s = since();
+  ASSERT_EQ(t.result_int(), 200);
+  ASSERT_EQ(d.result_int(), 200) << d.body();
+  EXPECT_TRUE(json::parse(d.body()).contains("net_m3")) << d.body();
+  EXPECT_LT(tile_s, diff_s) << "the tile waited for the diff (tile " << tile_s << " s, diff "
+                            << diff_s << " s)";
+}
+
 }  // namespace
 }  // namespace strata::server::live
