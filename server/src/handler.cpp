@@ -88,15 +88,6 @@ Result<std::optional<int64_t>> Int(const Target& t, const char* key) {
   return std::optional<int64_t>(n);
 }
 
-/// The version a tile request asks for: v=N (pinned) or v=latest / none.
-Result<std::pair<int64_t, bool>> VersionOf(const Target& t, const TileService& s) {
-  auto v = t.Get("v");
-  if (!v || *v == "latest") return std::pair<int64_t, bool>(s.latest(), false);
-  auto n = Int(t, "v");
-  if (!n) return n.error();
-  return std::pair<int64_t, bool>(**n, true);
-}
-
 const char* ContentTypeOf(const std::string& ext) {
   static const std::map<std::string, const char*> kTypes = {{".html", "text/html; charset=utf-8"},
                                                             {".js", "text/javascript"},
@@ -148,51 +139,36 @@ HttpResponse TileResponse(const Call& c, const Result<std::optional<Blob>>& blob
   return r;
 }
 
-Result<TileRequest> TileCoords(const Call& c, std::span<const std::string_view> exts) {
-  const auto& s = c.target.segments;
-  return ParseTilePath(s[2], s[3], s[4], exts);
-}
-
 HttpResponse DemTileRoute(const Call& c) {
   const std::string route = "/tiles/dem/{z}/{x}/{y}";
-  static constexpr std::array<std::string_view, 3> kExt = {"png", "tif", "f32"};
-  auto t = TileCoords(c, kExt);
+  auto t = ParseTileRoute(c.target);
   if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
-  const std::string enc = c.target.Get("encoding").value_or("terrarium");
-  if (enc != "terrarium" && enc != "mapbox")
-    return ErrorResponse(400, "encoding must be terrarium or mapbox", route);
-  auto v = VersionOf(c.target, *c.ctx.service);
-  if (!v) return ErrorResponse(400, v.error().message, route);
-  const DemFormat f = t->extension == "png"   ? DemFormat::kPng
-                      : t->extension == "tif" ? DemFormat::kGeoTiff
-                                              : DemFormat::kF32;
+  const std::string& ext = t->request.extension;
+  const DemFormat f = ext == "png"   ? DemFormat::kPng
+                      : ext == "tif" ? DemFormat::kGeoTiff
+                                     : DemFormat::kF32;
   auto blob = c.ctx.service->DemTile(
-      t->tile, f,
-      enc == "mapbox" ? mapping::DemEncoding::kMapbox : mapping::DemEncoding::kTerrarium, v->first);
-  return TileResponse(c, blob, v->second, f == DemFormat::kF32, route);
+      t->request.tile, f,
+      t->mapbox ? mapping::DemEncoding::kMapbox : mapping::DemEncoding::kTerrarium,
+      t->version.value_or(c.ctx.service->latest()));
+  return TileResponse(c, blob, t->version.has_value(), f == DemFormat::kF32, route);
 }
 
 HttpResponse MeshTileRoute(const Call& c) {
   const std::string route = "/tiles/mesh/{z}/{x}/{y}";
-  static constexpr std::array<std::string_view, 1> kExt = {"glb"};
-  auto t = TileCoords(c, kExt);
+  auto t = ParseTileRoute(c.target);
   if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
-  auto v = VersionOf(c.target, *c.ctx.service);
-  if (!v) return ErrorResponse(400, v.error().message, route);
-  return TileResponse(c, c.ctx.service->MeshTile(t->tile, v->first), v->second, false, route);
+  return TileResponse(
+      c, c.ctx.service->MeshTile(t->request.tile, t->version.value_or(c.ctx.service->latest())),
+      t->version.has_value(), false, route);
 }
 
 HttpResponse DiffTileRoute(const Call& c) {
   const std::string route = "/tiles/diff/{z}/{x}/{y}";
-  static constexpr std::array<std::string_view, 2> kExt = {"png", "f32"};
-  auto t = TileCoords(c, kExt);
+  auto t = ParseTileRoute(c.target);
   if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
-  auto from = Int(c.target, "from");
-  auto to = Int(c.target, "to");
-  if (!from || !to || !*from || !*to)
-    return ErrorResponse(400, "from and to (version ids) are required", route);
-  const DiffFormat f = t->extension == "png" ? DiffFormat::kPng : DiffFormat::kF32;
-  return TileResponse(c, c.ctx.service->DiffTile(t->tile, f, **from, **to), true,
+  const DiffFormat f = t->request.extension == "png" ? DiffFormat::kPng : DiffFormat::kF32;
+  return TileResponse(c, c.ctx.service->DiffTile(t->request.tile, f, t->from, t->to), true,
                       f == DiffFormat::kF32, route);
 }
 
@@ -300,8 +276,8 @@ HttpResponse ErrorResponse(int status, const std::string& message, const std::st
   static const std::map<int, const char*> kReasons = {
       {400, "bad request"},       {401, "unauthorized"},       {403, "forbidden"},
       {404, "not found"},         {405, "method not allowed"}, {409, "conflict"},
-      {413, "payload too large"}, {415, "unsupported"},        {500, "internal error"},
-      {503, "unavailable"}};
+      {413, "payload too large"}, {415, "unsupported"},        {431, "header too large"},
+      {500, "internal error"},    {503, "unavailable"}};
   auto it = kReasons.find(status);
   HttpResponse r = Json({{"error",
                           {{"status", status},

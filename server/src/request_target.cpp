@@ -1,6 +1,8 @@
 #include "strata/server/request_target.h"
 
 #include <algorithm>
+#include <array>
+#include <charconv>
 #include <cstdint>
 
 namespace strata::server {
@@ -137,7 +139,7 @@ Result<void> ParseQuery(std::string_view query, std::size_t offset, Target& targ
 
 // A canonical decimal number: digits, no sign, no leading zero but "0". Numbers longer
 // than any tile coordinate can be (2^30 has 10 digits) become INT64_MAX, so that the
-// range check reports them as not found after all three are known to be well-formed.
+// range check reports them (400) only after all three are known to be well-formed.
 Result<int64_t> ParseCoordinate(std::string_view s, const char* what) {
   if (s.empty()) return Malformed(std::string(what) + " is empty");
   if (!std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; })) {
@@ -148,6 +150,19 @@ Result<int64_t> ParseCoordinate(std::string_view s, const char* what) {
   int64_t v = 0;
   for (char c : s) v = v * 10 + (c - '0');  // at most 9'999'999'999: no overflow
   return v;
+}
+
+// A decimal query parameter (std::from_chars), nullopt if absent.
+Result<std::optional<int64_t>> QueryInt(const Target& t, const char* key) {
+  auto v = t.Get(key);
+  if (!v) return std::optional<int64_t>();
+  int64_t n = 0;
+  const auto [p, ec] = std::from_chars(v->data(), v->data() + v->size(), n);
+  if (ec != std::errc() || p != v->data() + v->size()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     std::string("query parameter '") + key + "' is not an integer");
+  }
+  return std::optional<int64_t>(n);
 }
 
 }  // namespace
@@ -185,11 +200,14 @@ Result<TileRequest> ParseTilePath(std::string_view z, std::string_view x,
   if (!xv.ok()) return xv.error();
   auto yv = ParseCoordinate(y_with_ext.substr(0, dot), "tile y");
   if (!yv.ok()) return yv.error();
-  const int64_t n = *zv <= mapping::kMaxZoom ? int64_t{1} << *zv : 0;
-  if (*zv > mapping::kMaxZoom || *xv >= n || *yv >= n) {
+  if (*zv > mapping::kMaxZoom) {
     return MakeError(ErrorCode::kInvalidArgument,
-                     "tile outside the tile matrix (z <= " + std::to_string(mapping::kMaxZoom) +
-                         ", x and y < 2^z)");
+                     "tile z is above the largest zoom " + std::to_string(mapping::kMaxZoom));
+  }
+  const int64_t n = int64_t{1} << *zv;
+  if (*xv >= n || *yv >= n) {
+    return MakeError(ErrorCode::kInvalidArgument, std::string("tile ") + (*xv >= n ? "x" : "y") +
+                                                      " is outside the tile matrix (< 2^z)");
   }
   TileRequest out{{static_cast<int>(*zv), static_cast<int>(*xv), static_cast<int>(*yv)}, {}};
   const std::string_view ext = dot < y_with_ext.size() ? y_with_ext.substr(dot + 1) : "";
@@ -197,6 +215,49 @@ Result<TileRequest> ParseTilePath(std::string_view z, std::string_view x,
     return MakeError(ErrorCode::kNotFound, "tile extension not served by this route");
   }
   out.extension = std::string(ext);
+  return out;
+}
+
+Result<TileRoute> ParseTileRoute(const Target& target) {
+  static constexpr std::array<std::string_view, 3> kDem = {"png", "tif", "f32"};
+  static constexpr std::array<std::string_view, 1> kMesh = {"glb"};
+  static constexpr std::array<std::string_view, 2> kDiff = {"png", "f32"};
+  const auto& s = target.segments;
+  if (s.size() != 5 || s[0] != "tiles" || (s[1] != "dem" && s[1] != "mesh" && s[1] != "diff")) {
+    return MakeError(ErrorCode::kNotFound, "not a tile route");
+  }
+  TileRoute out;
+  out.layer = s[1] == "dem"    ? TileLayer::kDem
+              : s[1] == "mesh" ? TileLayer::kMesh
+                               : TileLayer::kDiff;
+  std::span<const std::string_view> exts = kDiff;
+  if (out.layer == TileLayer::kDem) exts = kDem;
+  if (out.layer == TileLayer::kMesh) exts = kMesh;
+  auto tile = ParseTilePath(s[2], s[3], s[4], exts);
+  if (!tile.ok()) return tile.error();
+  out.request = std::move(*tile);
+  if (out.layer == TileLayer::kDiff) {
+    auto from = QueryInt(target, "from");
+    auto to = QueryInt(target, "to");
+    if (!from.ok() || !to.ok() || !*from || !*to) {
+      return MakeError(ErrorCode::kInvalidArgument, "from and to (version ids) are required");
+    }
+    out.from = **from;
+    out.to = **to;
+    return out;
+  }
+  if (out.layer == TileLayer::kDem) {
+    const std::string enc = target.Get("encoding").value_or("terrarium");
+    if (enc != "terrarium" && enc != "mapbox") {
+      return MakeError(ErrorCode::kInvalidArgument, "encoding must be terrarium or mapbox");
+    }
+    out.mapbox = enc == "mapbox";
+  }
+  if (auto v = target.Get("v"); v && *v != "latest") {
+    auto n = QueryInt(target, "v");
+    if (!n.ok()) return n.error();
+    out.version = **n;
+  }
   return out;
 }
 

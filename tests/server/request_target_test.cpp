@@ -196,3 +196,50 @@ TEST(ParseTilePath, FromAParsedTarget) {
 
 }  // namespace
 }  // namespace strata::server
+
+namespace strata::server {
+namespace {
+
+Result<TileRoute> Route(const std::string& target) {
+  auto t = ParseTarget(target);
+  EXPECT_TRUE(t.ok()) << target;
+  return ParseTileRoute(*t);
+}
+
+TEST(ParseTileRoute, LayersAndTheirQueries) {
+  auto dem = Route("/tiles/dem/3/4/2.png?v=7&encoding=mapbox&other=1");
+  ASSERT_TRUE(dem.ok()) << dem.error().message;
+  EXPECT_EQ(dem->layer, TileLayer::kDem);
+  EXPECT_EQ(dem->request.tile, (mapping::TileId{3, 4, 2}));
+  EXPECT_EQ(dem->version, 7);
+  EXPECT_TRUE(dem->mapbox);
+  auto latest = Route("/tiles/mesh/3/4/2.glb?v=latest");
+  ASSERT_TRUE(latest.ok());
+  EXPECT_EQ(latest->layer, TileLayer::kMesh);
+  EXPECT_FALSE(latest->version);
+  auto diff = Route("/tiles/diff/3/4/2.f32?from=1&to=5");
+  ASSERT_TRUE(diff.ok());
+  EXPECT_EQ(diff->from, 1);
+  EXPECT_EQ(diff->to, 5);
+  EXPECT_EQ(Route("/tiles/dsm/3/4/2.png").error().code, ErrorCode::kNotFound);
+  EXPECT_EQ(Route("/tiles/mesh/3/4/2.png").error().code, ErrorCode::kNotFound);
+}
+
+TEST(ParseTileRoute, ErrorsNameTheField) {
+  for (const auto& [target, field] : std::vector<std::pair<std::string, std::string>>{
+           {"/tiles/dem/31/0/0.png", "tile z"},
+           {"/tiles/dem/3/8/0.png", "tile x"},
+           {"/tiles/dem/3/0/9223372036854775808.png", "tile y"},
+           {"/tiles/dem/3/0/0.png?v=1.5", "'v'"},
+           {"/tiles/dem/3/0/0.png?encoding=lerc", "encoding"},
+           {"/tiles/diff/3/0/0.png?from=1", "from and to"},
+           {"/tiles/diff/3/0/0.png?from=1&to=x", "from and to"}}) {
+    auto r = Route(target);
+    ASSERT_FALSE(r.ok()) << target;
+    EXPECT_EQ(r.error().code, ErrorCode::kInvalidArgument) << target;
+    EXPECT_NE(r.error().message.find(field), std::string::npos) << target << r.error().message;
+  }
+}
+
+}  // namespace
+}  // namespace strata::server

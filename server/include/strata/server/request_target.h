@@ -4,8 +4,9 @@
 ///
 /// Socket-free and allocation-bounded, so that it can be fuzzed. Every rejection is an
 /// Error the HTTP edge maps to a status:
-///   - kInvalidArgument: the target or a coordinate is malformed or out of range (400,
-///     as the server issue asks: a tile outside the tile matrix, a zoom above kMaxZoom);
+///   - kInvalidArgument: the target, a coordinate or a tile route's query parameter is
+///     malformed or out of range (400, as the server issue asks: a tile outside the tile
+///     matrix, a zoom above kMaxZoom); the message names the field;
 ///   - kNotFound: well-formed, but no such resource (404): an extension the route does
 ///     not serve.
 /// Error messages name the position and the rule, never the bytes of the target (a
@@ -84,5 +85,29 @@ struct TileRequest {
 Result<TileRequest> ParseTilePath(std::string_view z, std::string_view x,
                                   std::string_view y_with_ext,
                                   std::span<const std::string_view> extensions);
+
+/// The layers of the tile routes.
+enum class TileLayer { kDem, kMesh, kDiff };
+
+/// A tile route's request, as the handler serves it (DESIGN.md section 8):
+///   /tiles/dem/{z}/{x}/{y}.{png|tif|f32}?v=N|latest&encoding=terrarium|mapbox
+///   /tiles/mesh/{z}/{x}/{y}.glb?v=N|latest
+///   /tiles/diff/{z}/{x}/{y}.{png|f32}?from=A&to=B
+struct TileRoute {
+  TileLayer layer = TileLayer::kDem;
+  TileRequest request;
+  std::optional<int64_t> version;  ///< dem, mesh: v=N (pinned); nullopt: v=latest or no v
+  bool mapbox = false;             ///< dem: encoding=mapbox (terrarium by default)
+  int64_t from = 0, to = 0;        ///< diff: both required
+};
+
+/// Parses the tile route of a parsed target ("tiles", layer, z, x, y.ext), in this order:
+/// the coordinates (ParseTilePath), then the layer's query parameters; others are ignored.
+/// v, from and to are decimal integers (std::from_chars: an optional '-', no '+'); which
+/// versions exist is the tile service's business (404).
+/// @return kNotFound if the target is no tile route or its extension is not the layer's;
+///   kInvalidArgument for a bad coordinate, v, encoding, from or to, the message naming
+///   the field (never echoing its bytes).
+Result<TileRoute> ParseTileRoute(const Target& target);
 
 }  // namespace strata::server

@@ -1,0 +1,101 @@
+/// @file bad_input_server.h
+/// @brief The fixture of the bad-input campaign's server tests (tests/BAD_INPUTS.md): a
+/// one-version store with a 12 m x 12 m DEM and mesh patch, built in well under a second
+/// (no simulation), and servers over it on 127.0.0.1 port 0. The clients are live_server.h's.
+#pragma once
+
+#include <unistd.h>
+
+#include <cmath>
+
+#include "live_server.h"
+#include "strata/mapping/products.h"
+#include "strata/mapping/store.h"
+
+namespace strata::server::live {
+
+class BadInput : public ::testing::Test {
+ protected:
+  static constexpr double kLat = 40.7, kLon = -8.1;
+
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("strata-bad-input-" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    auto store = mapping::CreateSqliteStore((root_ / "store").string(), Site());
+    ASSERT_TRUE(store.ok()) << store.error().message;
+    const mapping::SiteFrame frame({kLat, kLon, 0});
+    mapping::TsdfVolume volume(Site().tsdf);
+    const Eigen::Vector3d o(0, 0, 4);
+    std::vector<Eigen::Vector3f> pts;
+    for (double x = -6; x <= 6; x += 0.05)
+      for (double y = -6; y <= 6; y += 0.05) pts.emplace_back(x, y, -1 + 0.1 * std::sin(x));
+    for (int k = 0; k < 4; ++k) volume.IntegrateRays({{o, &pts, 1.0f}});
+    const mapping::ChangeSet changes = volume.TakeChanges();
+    auto rows = mapping::UpdateProducts(volume, changes, frame, **store);
+    ASSERT_TRUE(rows.ok()) << rows.error().message;
+    mapping::VersionRecord v;
+    v.vehicle = "test-rov";
+    v.log_sha256 = std::string(64, 'a');
+    v.parameters = "{}";
+    ASSERT_TRUE((*store)->Commit(v, volume, changes, *rows).ok());
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+
+  static mapping::SiteSettings Site() {
+    mapping::SiteSettings site;
+    site.name = "bad-input";
+    site.origin_lat_deg = kLat;
+    site.origin_lon_deg = kLon;
+    return site;
+  }
+  static std::string Store() { return (root_ / "store").string(); }
+
+  /// The native-zoom DEM tile at the site's origin (inside the patch).
+  static mapping::TileId Centre(Client& c) {
+    const Response r = c.Get("/tiles/dem.json");
+    EXPECT_EQ(r.result_int(), 200) << r.body();
+    double x_m = 0, y_m = 0;
+    mapping::LonLatToMercator(kLon, kLat, x_m, y_m);
+    return mapping::TileAt(x_m, y_m, json::parse(r.body()).at("maxzoom").get<int>());
+  }
+
+  /// A token file with an ingest token and a read token (returned in that order).
+  static std::pair<std::string, std::string> MakeTokens(const std::string& name, ReadAccess read) {
+    const std::string path = (root_ / name).string();
+    fs::remove(path);
+    auto ingest = AddToken(path, "asv-1", Role::kIngest);
+    auto reader = AddToken(path, "viewer", Role::kRead);
+    EXPECT_TRUE(ingest.ok() && reader.ok());
+    if (read == ReadAccess::kToken) {
+      auto file = ReadTokenFile(path);
+      EXPECT_TRUE(file.ok());
+      file->read = ReadAccess::kToken;
+      std::ofstream(path) << SerializeTokenFile(*file);
+    }
+    return {ingest.ok() ? *ingest : "", reader.ok() ? *reader : ""};
+  }
+
+  /// A server on an ephemeral port; `o.store_dir` defaults to the fixture's store.
+  static std::unique_ptr<Server> Start(ServerOptions o = {}) {
+    if (o.store_dir.empty()) o.store_dir = Store();
+    o.bind = "127.0.0.1:0";
+    auto s = Server::Start(o);
+    EXPECT_TRUE(s.ok()) << s.error().message;
+    return s.ok() ? std::move(*s) : nullptr;
+  }
+
+  /// The "error" object of a JSON error response (fails the test if it is none).
+  static json ErrorOf(const Response& r) {
+    EXPECT_EQ(r[http::field::content_type], "application/json") << r.body();
+    const json j = json::parse(r.body(), nullptr, false);
+    EXPECT_TRUE(j.is_object() && j.contains("error")) << r.body();
+    if (!j.is_object() || !j.contains("error")) return json::object();
+    EXPECT_EQ(j["error"]["status"], r.result_int()) << r.body();
+    return j["error"];
+  }
+
+  static inline fs::path root_;
+};
+
+}  // namespace strata::server::live
