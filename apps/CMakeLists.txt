@@ -6,6 +6,7 @@ add_executable(strata
   cmd_simulate.cpp
   cmd_store.cpp
   cmd_eval.cpp
+  cmd_consistency.cpp
   cmd_localize.cpp
   cmd_export.cpp
   cmd_serve.cpp

@@ -281,6 +281,7 @@ void RegisterEvalCommands(CLI::App& app) {
   rpe->add_flag("--all-pairs", rpe_o->config.all_pairs,
                 "every pose starts a pair (default: consecutive pairs)");
   rpe->callback([rpe_o] { RunEval(*rpe_o, /*rpe=*/true); });
+  AddConsistencyCommand(eval);
 
   auto co = std::make_shared<CalibrateOptions>();
   auto* cal = app.add_subcommand(

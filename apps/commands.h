@@ -41,6 +41,8 @@ void RegisterLocalizeCommand(CLI::App& app);
 void RegisterStoreCommands(CLI::App& app);
 /// `strata eval ape|rpe`, `strata calibrate`.
 void RegisterEvalCommands(CLI::App& app);
+/// `strata eval consistency`, under the `eval` command.
+void AddConsistencyCommand(CLI::App* eval);
 /// `strata serve`, `strata token add`.
 void RegisterServeCommands(CLI::App& app);
 /// `strata fetch`, `strata watch` (clients/cpp).

@@ -4,6 +4,7 @@
 add_subdirectory(log)
 add_library(strata_ingest STATIC
   src/calibration.cpp
+  src/consistency.cpp
   src/evaluation.cpp
   src/ingest_log.cpp
   src/localizer.cpp
