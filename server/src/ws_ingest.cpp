@@ -9,6 +9,7 @@
 
 #include "strata/ingest/log_format.h"
 #include "strata/mapping/site_frame.h"
+#include "ws_accept.h"
 
 namespace strata::server {
 namespace {
@@ -30,13 +31,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
   ~WsIngestSession() { --state_->connections; }
 
   void Run(http::request<http::empty_body> req, bool offered_protocol) {
-    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
-    ws_.read_message_max(state_->options.max_ws_ingest_frame_bytes);
-    ws_.set_option(
-        websocket::stream_base::decorator([offered_protocol](websocket::response_type& res) {
-          res.set(http::field::server, "strata");
-          if (offered_protocol) res.set(http::field::sec_websocket_protocol, "strata.v1");
-        }));
+    ConfigureServerWs(ws_, state_->options.max_ws_ingest_frame_bytes, offered_protocol);
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (!ec) self->DoRead();
     });
