@@ -10,10 +10,12 @@ add_library(strata_ingest STATIC
   src/localizer.cpp
   src/localizer_output.cpp
   src/pose_trajectory.cpp
+  src/registration.cpp
   src/scan_prep.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)
 target_link_libraries(strata_ingest PUBLIC strata::log strata::mapping Eigen3::Eigen
   PRIVATE strata_warnings nlohmann_json::nlohmann_json Boost::headers ${GeographicLib_LIBRARIES})
-target_include_directories(strata_ingest PRIVATE ${GeographicLib_INCLUDE_DIRS})
+target_include_directories(strata_ingest PRIVATE ${GeographicLib_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS})
+target_link_libraries(strata_ingest PRIVATE pcl_kdtree pcl_common)

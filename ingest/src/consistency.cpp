@@ -109,25 +109,16 @@ std::vector<ConsistencyPass> SplitPasses(const PoseTrajectory& poses, const Cons
   return out;
 }
 
-Result<ConsistencyReport> EvaluateConsistency(const std::string& log_path,
-                                              const PoseTrajectory& poses,
-                                              const ConsistencyOptions& o) {
-  if (!(o.cell_m > 0.01 && o.cell_m <= 100) || o.min_points < 3 || !(o.max_slope > 0) ||
-      !(o.pass_turn_deg > 0 && o.pass_turn_deg < 180))
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "consistency: cell 0.01..100 m, min points >= 3, max slope > 0 and a "
-                     "turn angle in (0, 180) degrees are needed");
-  if (poses.size() < 2)
-    return MakeError(ErrorCode::kInvalidArgument, "consistency: the trajectory has no poses");
-  ConsistencyReport report;
-  report.passes = SplitPasses(poses, o);
+Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
+                                                               const PoseTrajectory& poses,
+                                                               std::vector<ConsistencyPass>& passes,
+                                                               const ScanPrepConfig& prep_config) {
   std::vector<double> starts;
-  for (const auto& p : report.passes) starts.push_back(p.t0_s);
-
+  for (const auto& p : passes) starts.push_back(p.t0_s);
   auto reader = LogReader::Open(log_path, {});
   if (!reader) return reader.error();
-  ScanPreparer prep((*reader)->header(), o.prep);
-  std::vector<std::unordered_map<int64_t, PlaneSums>> cells(report.passes.size());
+  ScanPreparer prep((*reader)->header(), prep_config);
+  std::vector<std::vector<Eigen::Vector3f>> out(passes.size());
   proto::LogRecord r;
   while (true) {
     auto next = (*reader)->Next(r);
@@ -141,7 +132,7 @@ Result<ConsistencyReport> EvaluateConsistency(const std::string& log_path,
     const auto it = std::upper_bound(starts.begin(), starts.end(), r.t());
     if (it == starts.begin()) continue;
     const size_t k = static_cast<size_t>(it - starts.begin()) - 1;
-    if (!report.passes[k].used) continue;
+    if (!passes[k].used) continue;
     const auto pose = poses.At(r.t());
     if (!pose) {
       prep.CountNoPose(r);
@@ -149,15 +140,36 @@ Result<ConsistencyReport> EvaluateConsistency(const std::string& log_path,
     }
     const PreparedScan scan = prep.Prepare(r, *pose);
     if (scan.points_map.empty()) continue;
-    ++report.passes[k].scans;
-    for (const auto& p : scan.points_map) {
+    ++passes[k].scans;
+    passes[k].points += scan.points_map.size();
+    out[k].insert(out[k].end(), scan.points_map.begin(), scan.points_map.end());
+  }
+  return out;
+}
+
+Result<ConsistencyReport> EvaluateConsistency(const std::string& log_path,
+                                              const PoseTrajectory& poses,
+                                              const ConsistencyOptions& o) {
+  if (!(o.cell_m > 0.01 && o.cell_m <= 100) || o.min_points < 3 || !(o.max_slope > 0) ||
+      !(o.pass_turn_deg > 0 && o.pass_turn_deg < 180))
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "consistency: cell 0.01..100 m, min points >= 3, max slope > 0 and a "
+                     "turn angle in (0, 180) degrees are needed");
+  if (poses.size() < 2)
+    return MakeError(ErrorCode::kInvalidArgument, "consistency: the trajectory has no poses");
+  ConsistencyReport report;
+  report.passes = SplitPasses(poses, o);
+  auto points = PointsByPass(log_path, poses, report.passes, o.prep);
+  if (!points) return points.error();
+  std::vector<std::unordered_map<int64_t, PlaneSums>> cells(report.passes.size());
+  for (size_t k = 0; k < points->size(); ++k)
+    for (const auto& p : (*points)[k]) {
       const int64_t ix = static_cast<int64_t>(std::floor(p.x() / o.cell_m));
       const int64_t iy = static_cast<int64_t>(std::floor(p.y() / o.cell_m));
       cells[k][CellKey(ix, iy)].Add(p.x() - (static_cast<double>(ix) + 0.5) * o.cell_m,
                                     p.y() - (static_cast<double>(iy) + 0.5) * o.cell_m, p.z());
-      ++report.passes[k].points;
     }
-  }
+  points->clear();
 
   // Heights per cell, per pass (in pass order), sorted by cell for a deterministic report.
   std::map<int64_t, std::vector<CellHeight>> heights;

@@ -64,6 +64,14 @@ struct ConsistencyReport {
 std::vector<ConsistencyPass> SplitPasses(const PoseTrajectory& poses,
                                          const ConsistencyOptions& options);
 
+/// Step 2's soundings: the map-frame points of every scan of the log prepared at the
+/// trajectory's pose, one list per pass (empty for passes not `used`); scan counts go to
+/// `passes`. Errors: the log's.
+Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
+                                                               const PoseTrajectory& poses,
+                                                               std::vector<ConsistencyPass>& passes,
+                                                               const ScanPrepConfig& prep = {});
+
 /// Steps 2-4 for the scans of the log at `log_path` along `poses`. Errors: the log's
 /// (kIo, kCorrupt, ...), kInvalidArgument for options out of range, kNotFound when no two
 /// passes overlap (nothing to compare).
