@@ -48,6 +48,12 @@ void RunIngest(const ingest::IngestOptions& o) {
   if (s.truncated_bytes)
     std::printf("warning: truncated tail of %llu bytes dropped\n",
                 (unsigned long long)s.truncated_bytes);
+  if (s.duplicates)
+    std::printf("warning: %llu duplicated scan record(s) integrated once\n",
+                (unsigned long long)s.duplicates);
+  for (const auto& k : s.skipped)
+    std::printf("warning: skipped %llu corrupt bytes at byte offset %llu: %s\n",
+                (unsigned long long)k.bytes, (unsigned long long)k.offset, k.reason.c_str());
 }
 
 json VersionJson(const mapping::VersionRecord& v) {

@@ -1,4 +1,5 @@
 // strata: the command-line front end. Subcommands live in cmd_*.cpp.
+#include <csignal>
 #include <cstdio>
 #include <exception>
 
@@ -7,6 +8,9 @@
 
 int main(int argc, char** argv) {
   strata::ReexecWithHugePageMalloc(argv);
+  // Past a file size limit (ulimit -f) a write then fails with EFBIG, which the store
+  // reports like a full disk (and rolls back), instead of the process being killed.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"Strata: a versioned TSDF map server for submerged mines", "strata"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "strata 0.1.0");

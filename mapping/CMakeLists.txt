@@ -10,6 +10,7 @@ add_library(strata_mapping STATIC
   src/signing.cpp
   src/version.cpp
   src/sqlite_store.cpp
+  src/sqlite_open.cpp
   src/sqlite_tiles.cpp
   src/products.cpp
   src/dem_tile_pack.cpp

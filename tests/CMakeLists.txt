@@ -26,6 +26,14 @@ target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>"
   STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(apps_test strata)
 
+# Reliability (issue 10): crash recovery, a full disk and a read-only store, bad ingest inputs.
+strata_test(reliability_test SOURCES apps/crash_recovery_test.cpp apps/store_faults_test.cpp
+  apps/ingest_bad_input_test.cpp
+  LIBS strata::ingest strata::log strata::mapping GDAL::GDAL nlohmann_json::nlohmann_json)
+target_compile_definitions(reliability_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>"
+  STRATA_TEST_CACHE_DIR="${CMAKE_CURRENT_BINARY_DIR}/reliability-cache")
+add_dependencies(reliability_test strata)
+
 strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
   LIBS strata::sim strata::ingest GDAL::GDAL nlohmann_json::nlohmann_json)
 target_compile_definitions(sim_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

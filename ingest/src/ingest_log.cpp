@@ -1,8 +1,12 @@
 #include "strata/ingest/ingest_log.h"
 
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <unordered_set>
 
 #include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
@@ -62,6 +66,30 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
       .dump();
 }
 
+/// Empty if the log's site is the store's (or the log names no origin), else why not.
+std::string SiteMismatch(const proto::LogHeader& h, const mapping::SiteSettings& s) {
+  const auto& o = h.site().origin();
+  if (o.lat_deg() == 0 && o.lon_deg() == 0 && o.height_m() == 0) return {};
+  // 1e-7 degrees is about a centimetre.
+  if (std::fabs(o.lat_deg() - s.origin_lat_deg) <= 1e-7 &&
+      std::fabs(o.lon_deg() - s.origin_lon_deg) <= 1e-7 &&
+      std::fabs(o.height_m() - s.origin_h_m) <= 0.01)
+    return {};
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "is of site '%s' with origin (%.9f, %.9f, %.3f m) but the store's site '%s' has "
+                "origin (%.9f, %.9f, %.3f m)",
+                h.site().name().c_str(), o.lat_deg(), o.lon_deg(), o.height_m(), s.name.c_str(),
+                s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m);
+  return buf;
+}
+
+/// A scan record's identity for duplicate detection: a hash of all of it (a record with the
+/// timestamp of another but other contents is no duplicate).
+uint64_t ScanKey(const proto::LogRecord& r) {
+  return std::hash<std::string>{}(r.SerializeAsString());
+}
+
 double Now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
@@ -97,6 +125,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     }
     out.log_sha256 = (*reader)->sha256_hex();
     out.truncated_bytes = (*reader)->truncated_bytes();
+    out.skipped = (*reader)->skipped();
   }
   PoseTrajectory trajectory;
   if (!o.poses_path.empty()) {
@@ -113,6 +142,12 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
                    ? mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kWrite)
                    : mapping::CreateSqliteStore(o.store_dir, SiteFromHeader(header));
   if (!store) return store.error();
+  if (const std::string why = SiteMismatch(header, (*store)->site()); !why.empty()) {
+    return MakeError(ErrorCode::kInvalidArgument, "log " + o.log_path + " " + why + " (store " +
+                                                      o.store_dir +
+                                                      "); nothing was written: a log goes into "
+                                                      "the store of its own site");
+  }
   auto existing = (*store)->VersionsOfLog(out.log_sha256);
   if (!existing) return existing.error();
   // A log whose last version is marked complete is done; one that was interrupted
@@ -201,6 +236,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   if (!reader) return reader.error();
   proto::LogRecord r;
   uint64_t n = 0;
+  std::unordered_set<uint64_t> seen_scans;
   while (true) {
     auto next = (*reader)->Next(r);
     if (!next) return next.error();
@@ -212,6 +248,10 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       continue;
     }
     if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    if (!seen_scans.insert(ScanKey(r)).second) {
+      ++out.duplicates;  // logged twice: integrated once
+      continue;
+    }
     if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
       if (auto c = commit(false); !c) return c.error();
     }

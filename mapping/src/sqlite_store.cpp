@@ -1,20 +1,16 @@
-#include <fcntl.h>
 #include <sqlite3.h>
-#include <sys/file.h>
-#include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
-#include <cerrno>
-#include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <nlohmann/json.hpp>
+#include <optional>
 
 #include <tbb/parallel_for.h>
 
+#include "sqlite_store_impl.h"
 #include "sqlite_tiles.h"
 #include "sqlite_util.h"
 #include "strata/mapping/leaf_codec.h"
@@ -24,68 +20,12 @@
 namespace strata::mapping {
 namespace {
 
-namespace fs = std::filesystem;
-using nlohmann::json;
-
-/// 1: versions, deltas, checkpoints. 2: tile rows (sqlite_tiles.h), added on open.
-constexpr int kSchemaVersion = 2;
-
-const char* kSchema = R"sql(
-CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE versions(
-  id INTEGER PRIMARY KEY, parent INTEGER NOT NULL, commit_time REAL NOT NULL,
-  data_t0 REAL NOT NULL, data_t1 REAL NOT NULL, vehicle TEXT NOT NULL, log_name TEXT NOT NULL,
-  log_sha256 TEXT NOT NULL, software TEXT NOT NULL, parameters TEXT NOT NULL,
-  calibration TEXT NOT NULL, pings INTEGER NOT NULL, points INTEGER NOT NULL,
-  rejected INTEGER NOT NULL, bbox TEXT NOT NULL, leaves INTEGER NOT NULL,
-  delta_hash TEXT NOT NULL, tiles_hash TEXT NOT NULL, hash TEXT NOT NULL, signature BLOB NOT NULL);
-CREATE INDEX versions_log ON versions(log_sha256);
-CREATE TABLE deltas(version INTEGER NOT NULL, x INTEGER NOT NULL, y INTEGER NOT NULL,
-  z INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY(version, x, y, z));
-CREATE TABLE checkpoints(version INTEGER NOT NULL, x INTEGER NOT NULL, y INTEGER NOT NULL,
-  z INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY(version, x, y, z));
-)sql";
-
-json SiteJson(const SiteSettings& s) {
-  return {{"name", s.name},
-          {"origin",
-           {{"lat_deg", s.origin_lat_deg}, {"lon_deg", s.origin_lon_deg}, {"h_m", s.origin_h_m}}},
-          {"vertical_datum", s.vertical_datum},
-          {"water_level_m", s.water_level_m},
-          {"projected_crs", s.projected_crs},
-          {"tsdf",
-           {{"voxel_m", s.tsdf.voxel_m},
-            {"truncation_m", s.tsdf.truncation_m},
-            {"w_max", s.tsdf.w_max},
-            {"carve_band_m", s.tsdf.carve_band_m},
-            {"carve_erosion", s.tsdf.carve_erosion}}},
-          {"checkpoint_every", s.checkpoint_every}};
-}
-
-SiteSettings SiteFromJson(const json& j) {
-  SiteSettings s;
-  s.name = j.at("name");
-  s.origin_lat_deg = j.at("origin").at("lat_deg");
-  s.origin_lon_deg = j.at("origin").at("lon_deg");
-  s.origin_h_m = j.at("origin").at("h_m");
-  s.vertical_datum = j.at("vertical_datum");
-  s.water_level_m = j.at("water_level_m");
-  s.projected_crs = j.at("projected_crs");
-  const auto& t = j.at("tsdf");
-  s.tsdf.voxel_m = t.at("voxel_m");
-  s.tsdf.truncation_m = t.at("truncation_m");
-  s.tsdf.w_max = t.at("w_max");
-  s.tsdf.carve_band_m = t.at("carve_band_m");
-  s.tsdf.carve_erosion = t.at("carve_erosion");
-  s.checkpoint_every = j.at("checkpoint_every");
-  return s;
-}
-
 class SqliteStore final : public Store {
  public:
-  SqliteStore(sqlite3* db, SiteSettings site, std::string public_pem, std::optional<SiteKey> key,
-              int lock_fd)
-      : db_(db),
+  SqliteStore(std::string dir, sqlite3* db, SiteSettings site, std::string public_pem,
+              std::optional<SiteKey> key, int lock_fd)
+      : dir_(std::move(dir)),
+        db_(db),
         site_(std::move(site)),
         public_pem_(std::move(public_pem)),
         key_(std::move(key)),
@@ -125,9 +65,9 @@ class SqliteStore final : public Store {
 
   Result<VersionRecord> Commit(VersionRecord v, const TsdfVolume& volume, const ChangeSet& changes,
                                std::vector<TileRow> tiles) override {
-    if (!key_) return MakeError(ErrorCode::kConflict, "store opened read-only");
+    if (!key_) return MakeError(ErrorCode::kConflict, "store " + dir_ + " opened read-only");
     auto last = Latest();
-    if (!last) return last.error();
+    if (!last) return InStore(last.error(), "cannot read its latest version");
     Digest parent_hash{};
     v.id = last->empty() ? 1 : last->back().id + 1;
     v.parent = last->empty() ? 0 : last->back().id;
@@ -149,13 +89,16 @@ class SqliteStore final : public Store {
     if (!sig) return sig.error();
     v.signature = *sig;
 
+    // Errors name the store and the version: "store DIR: cannot commit version N: ...".
+    const std::string doing = "cannot commit version " + std::to_string(v.id);
     if (sqlite3_exec(db_, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr) != SQLITE_OK)
-      return SqlError(db_, "begin");
-    auto fail = [&](const std::string& what) {
-      Error e = SqlError(db_, what);
+      return InStore(SqlError(db_, "begin"), doing);
+    auto fail_with = [&](const Error& e) {
+      const int rc = sqlite3_errcode(db_);  // before the rollback resets it
       sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-      return e;
+      return InStore(e, doing, rc);
     };
+    auto fail = [&](const std::string& what) { return fail_with(SqlError(db_, what)); };
     {
       Stmt st(db_, "INSERT INTO versions VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
       if (!st) return fail("prepare version insert");
@@ -184,8 +127,8 @@ class SqliteStore final : public Store {
                         SQLITE_TRANSIENT);
       if (sqlite3_step(st.s) != SQLITE_DONE) return fail("insert version " + std::to_string(v.id));
     }
-    if (auto r = InsertLeaves("deltas", v.id, records); !r) return fail(r.error().message);
-    if (auto r = sqlite_tiles::Insert(db_, v.id, tiles); !r) return fail(r.error().message);
+    if (auto r = InsertLeaves("deltas", v.id, records); !r) return fail_with(r.error());
+    if (auto r = sqlite_tiles::Insert(db_, v.id, tiles); !r) return fail_with(r.error());
     if (site_.checkpoint_every > 0 && v.id % site_.checkpoint_every == 0) {
       // In chunks: a whole bejanca checkpoint as records would be ~700 MB at once.
       const std::vector<openvdb::Coord> all = volume.AllLeaves();
@@ -194,7 +137,7 @@ class SqliteStore final : public Store {
             all.begin() + static_cast<std::ptrdiff_t>(i),
             all.begin() + static_cast<std::ptrdiff_t>(std::min(all.size(), i + 8192)));
         if (auto r = InsertLeaves("checkpoints", v.id, EncodeLeaves(volume, chunk)); !r)
-          return fail(r.error().message);
+          return fail_with(r.error());
       }
     }
     if (sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
@@ -246,6 +189,18 @@ class SqliteStore final : public Store {
   }
 
  private:
+  /// "store DIR: DOING: MESSAGE", and for a failed write what the cause was.
+  Error InStore(const Error& e, const std::string& doing, int rc = -1) const {
+    std::string m = "store " + dir_ + ": " + doing + ": " + e.message;
+    if (rc < 0) rc = sqlite3_errcode(db_);
+    if (rc == SQLITE_FULL || (rc & 0xff) == SQLITE_IOERR) {
+      m += " (" + sqlite_store::WriteFailureCause(dir_) + ")";
+    } else if ((rc & 0xff) == SQLITE_READONLY) {
+      m += " (the store is read-only for this process)";
+    }
+    return MakeError(e.code, m);
+  }
+
   /// The newest version (empty if none): one row, not the whole table.
   Result<std::vector<VersionRecord>> Latest() const {
     return Query("SELECT * FROM versions ORDER BY id DESC LIMIT 1", "");
@@ -388,6 +343,7 @@ class SqliteStore final : public Store {
     return out;
   }
 
+  std::string dir_;
   sqlite3* db_;
   SiteSettings site_;
   std::string public_pem_;
@@ -395,167 +351,13 @@ class SqliteStore final : public Store {
   int lock_fd_;
 };
 
-Result<sqlite3*> OpenDb(const fs::path& path, bool create) {
-  sqlite3* db = nullptr;
-  const int flags = create ? SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE : SQLITE_OPEN_READWRITE;
-  if (sqlite3_open_v2(path.c_str(), &db, flags, nullptr) != SQLITE_OK) {
-    Error e = SqlError(db, "open " + path.string());
-    sqlite3_close(db);
-    return e;
-  }
-  sqlite3_busy_timeout(db, 5000);
-  // WAL: readers never block the writer; FULL sync: a committed version survives power loss.
-  sqlite3_exec(db, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL; PRAGMA foreign_keys=ON;",
-               nullptr, nullptr, nullptr);
-  return db;
-}
-
-Result<int> TakeWriterLock(const fs::path& dir) {
-  const fs::path lock = dir / "writer.lock";
-  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0)
-    return MakeError(ErrorCode::kIo, "cannot open " + lock.string() + ": " + std::strerror(errno));
-  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    close(fd);
-    return MakeError(ErrorCode::kConflict, "store " + dir.string() +
-                                               " is being written by another process (" +
-                                               lock.string() + " is locked)");
-  }
-  return fd;
-}
-
-Result<std::string> MetaValue(sqlite3* db, const char* key) {
-  Stmt st(db, "SELECT value FROM meta WHERE key = ?");
-  if (!st) return SqlError(db, "read meta");
-  sqlite3_bind_text(st.s, 1, key, -1, SQLITE_STATIC);
-  if (sqlite3_step(st.s) != SQLITE_ROW)
-    return MakeError(ErrorCode::kCorrupt, std::string("store meta has no '") + key + "'");
-  return std::string(reinterpret_cast<const char*>(sqlite3_column_text(st.s, 0)));
-}
-
 }  // namespace
 
-Result<std::unique_ptr<Store>> CreateSqliteStore(const std::string& dir_s,
-                                                 const SiteSettings& site) {
-  const fs::path dir(dir_s);
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return MakeError(ErrorCode::kIo, "cannot create " + dir_s + ": " + ec.message());
-  if (fs::exists(dir / "store.sqlite"))
-    return MakeError(ErrorCode::kConflict, dir_s + " already holds a store");
-  std::string why;
-  if (!site.tsdf.IsValid(&why))
-    return MakeError(ErrorCode::kInvalidArgument, "TSDF settings: " + why);
-  auto lock = TakeWriterLock(dir);
-  if (!lock) return lock.error();
-  SiteKey key = SiteKey::Generate();
-  {
-    const fs::path key_path = dir / "site.key";
-    const int fd = ::open(key_path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
-    const std::string pem = key.PrivatePem();
-    if (fd < 0 || ::write(fd, pem.data(), pem.size()) != static_cast<ssize_t>(pem.size()) ||
-        fsync(fd) != 0) {
-      if (fd >= 0) close(fd);
-      close(*lock);
-      return MakeError(ErrorCode::kIo,
-                       "cannot write " + key_path.string() + ": " + std::strerror(errno));
-    }
-    close(fd);
-  }
-  auto db = OpenDb(dir / "store.sqlite", true);
-  if (!db) {
-    close(*lock);
-    return db.error();
-  }
-  const std::string pub = key.PublicPem();
-  std::string sql = std::string("BEGIN;") + kSchema + sqlite_tiles::kSchema;
-  char* err = nullptr;
-  bool ok = sqlite3_exec(*db, sql.c_str(), nullptr, nullptr, &err) == SQLITE_OK;
-  {
-    Stmt st(*db, "INSERT INTO meta VALUES(?, ?)");
-    for (const auto& [k, v] : std::vector<std::pair<std::string, std::string>>{
-             {"schema_version", std::to_string(kSchemaVersion)},
-             {"site", SiteJson(site).dump()},
-             {"public_key", pub}}) {
-      sqlite3_reset(st.s);
-      sqlite3_bind_text(st.s, 1, k.c_str(), -1, SQLITE_TRANSIENT);
-      sqlite3_bind_text(st.s, 2, v.c_str(), -1, SQLITE_TRANSIENT);
-      ok = ok && sqlite3_step(st.s) == SQLITE_DONE;
-    }
-  }
-  ok = ok && sqlite3_exec(*db, "COMMIT", nullptr, nullptr, &err) == SQLITE_OK;
-  if (!ok) {
-    Error e = SqlError(*db, "create schema");
-    sqlite3_free(err);
-    sqlite3_close(*db);
-    close(*lock);
-    return e;
-  }
-  return std::unique_ptr<Store>(new SqliteStore(*db, site, pub, std::move(key), *lock));
-}
-
-Result<std::unique_ptr<Store>> OpenSqliteStore(const std::string& dir_s, OpenMode mode) {
-  const fs::path dir(dir_s);
-  if (!fs::exists(dir / "store.sqlite"))
-    return MakeError(ErrorCode::kNotFound, "no store in " + dir_s);
-  int lock = -1;
-  std::optional<SiteKey> key;
-  if (mode == OpenMode::kWrite) {
-    auto l = TakeWriterLock(dir);
-    if (!l) return l.error();
-    lock = *l;
-    std::ifstream in(dir / "site.key");
-    const std::string pem((std::istreambuf_iterator<char>(in)), {});
-    auto k = SiteKey::FromPem(pem);
-    if (!k || !k->has_private()) {
-      close(lock);
-      return MakeError(ErrorCode::kIo,
-                       "cannot read the site's private key " + (dir / "site.key").string());
-    }
-    key = std::move(*k);
-  }
-  auto db = OpenDb(dir / "store.sqlite", false);
-  if (!db) {
-    if (lock >= 0) close(lock);
-    return db.error();
-  }
-  auto fail = [&](Error e) {
-    sqlite3_close(*db);
-    if (lock >= 0) close(lock);
-    return e;
-  };
-  auto schema = MetaValue(*db, "schema_version");
-  if (!schema) return fail(schema.error());
-  if (std::stoi(*schema) > kSchemaVersion) {
-    return fail(MakeError(ErrorCode::kUnsupported, "store schema version " + *schema +
-                                                       " is newer than this software's " +
-                                                       std::to_string(kSchemaVersion)));
-  }
-  if (std::stoi(*schema) < kSchemaVersion && mode == OpenMode::kWrite) {
-    // Migration 1 -> 2: the tile rows' table; versions before it have no rows.
-    const std::string sql = std::string("BEGIN;") + sqlite_tiles::kSchema +
-                            "UPDATE meta SET value = '" + std::to_string(kSchemaVersion) +
-                            "' WHERE key = 'schema_version'; COMMIT;";
-    if (sqlite3_exec(*db, sql.c_str(), nullptr, nullptr, nullptr) != SQLITE_OK) {
-      Error e = SqlError(*db, "migrate the store to schema version 2");
-      sqlite3_exec(*db, "ROLLBACK", nullptr, nullptr, nullptr);
-      return fail(e);
-    }
-  } else if (std::stoi(*schema) < kSchemaVersion) {
-    // A reader of an old store sees no tile rows (the table exists from here on).
-    sqlite3_exec(*db, sqlite_tiles::kSchema, nullptr, nullptr, nullptr);
-  }
-  auto site = MetaValue(*db, "site");
-  auto pub = MetaValue(*db, "public_key");
-  if (!site) return fail(site.error());
-  if (!pub) return fail(pub.error());
-  SiteSettings settings;
-  try {
-    settings = SiteFromJson(json::parse(*site));
-  } catch (const json::exception& e) {
-    return fail(MakeError(ErrorCode::kCorrupt, std::string("store site config: ") + e.what()));
-  }
-  return std::unique_ptr<Store>(new SqliteStore(*db, settings, *pub, std::move(key), lock));
+std::unique_ptr<Store> sqlite_store::Make(std::string dir, sqlite3* db, SiteSettings site,
+                                          std::string public_pem, std::optional<SiteKey> key,
+                                          int lock_fd) {
+  return std::make_unique<SqliteStore>(std::move(dir), db, std::move(site), std::move(public_pem),
+                                       std::move(key), lock_fd);
 }
 
 }  // namespace strata::mapping

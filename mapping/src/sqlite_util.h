@@ -4,14 +4,21 @@
 
 #include <sqlite3.h>
 
+#include <cerrno>
+#include <cstring>
 #include <string>
 
 #include "strata/result.h"
 
 namespace strata::mapping {
 
+/// `what`: SQLite's message, and the operating system's error when SQLite has one.
 inline Error SqlError(sqlite3* db, const std::string& what) {
-  return MakeError(ErrorCode::kIo, what + ": " + sqlite3_errmsg(db));
+  std::string m = what + ": " + sqlite3_errmsg(db);
+  const int rc = sqlite3_errcode(db), os = sqlite3_system_errno(db);
+  if (os != 0 && (rc == SQLITE_IOERR || rc == SQLITE_CANTOPEN || rc == SQLITE_FULL))
+    m += std::string(" (") + std::strerror(os) + ")";
+  return MakeError(ErrorCode::kIo, m);
 }
 
 /// A prepared statement, finalized on scope exit.

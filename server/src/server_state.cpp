@@ -1,18 +1,44 @@
 #include "server_state.h"
 
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "strata/ingest/ingest_log.h"
 
 namespace strata::server {
+namespace {
+
+/// Removes the uploads that a server process which is gone (killed during an upload or
+/// its ingest) staged in STORE/incoming: "post-N-PID.slog" and "ws-N-PID.slog" whose PID
+/// is not a live process. Those of live processes stay.
+void RemoveStaleUploads(const std::string& store_dir) {
+  std::error_code ec;
+  for (const auto& e :
+       std::filesystem::directory_iterator(std::filesystem::path(store_dir) / "incoming", ec)) {
+    const std::string name = e.path().filename().string();
+    const auto dash = name.rfind('-'), dot = name.rfind(".slog");
+    if (dash == std::string::npos || dot == std::string::npos || dot < dash) continue;
+    const pid_t pid = static_cast<pid_t>(std::atol(name.substr(dash + 1, dot - dash - 1).c_str()));
+    if (pid <= 0 || pid == ::getpid() || ::kill(pid, 0) == 0 || errno == EPERM) continue;
+    std::error_code rm;
+    std::filesystem::remove(e.path(), rm);
+  }
+}
+
+}  // namespace
 
 Result<std::shared_ptr<SharedState>> SharedState::Make(const ServerOptions& options) {
   auto state = std::make_shared<SharedState>();
   state->options = options;
   auto service = TileService::Open(options.store_dir);
   if (!service) return service.error();
+  RemoveStaleUploads(options.store_dir);
   state->service = std::move(*service);
   if (!options.auth_file.empty()) {
     auto auth = LoadAuth(options.auth_file);

@@ -155,6 +155,19 @@ Result<TerrainGrid> LoadDemAsPit(const std::string& path, double size_x_m, doubl
   if (ds->GetRasterCount() < 1) {
     return MakeError(ErrorCode::kInvalidArgument, "terrain '" + path + "' has no band");
   }
+  // The DEM must say where it is: without a CRS and a geotransform its cells have no size
+  // and the raster is no terrain (a picture, or a GeoTIFF whose georeferencing was lost).
+  double gt[6];
+  if (ds->GetSpatialRef() == nullptr) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "terrain '" + path +
+                         "' has no coordinate reference system (give a GeoTIFF with a CRS and "
+                         "a geotransform, e.g. gdal_edit.py -a_srs EPSG:XXXX)");
+  }
+  if (ds->GetGeoTransform(gt) != CE_None) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "terrain '" + path + "' has no geotransform (cell size and position)");
+  }
   auto* band = ds->GetRasterBand(1);
   const int w = ds->GetRasterXSize(), h = ds->GetRasterYSize();
   if (w < 2 || h < 2) {

@@ -1,24 +1,16 @@
-// strata ingest / versions / verify as a user runs them, and a kill -9 during ingest.
+// strata ingest / versions / verify as a user runs them.
 #include <gtest/gtest.h>
 
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 #include "run_strata.h"
 
-#include <array>
-#include <chrono>
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <random>
 #include <set>
-#include <thread>
-#include <vector>
 
 #include <fstream>
 
 #include "strata/ingest/log_writer.h"
-#include "strata/mapping/leaf_codec.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
 
@@ -27,44 +19,6 @@ namespace {
 namespace fs = std::filesystem;
 
 using strata::testing::Strata;
-
-/// Kill harness: runs `strata ARGS` as a child, waits until `ready()` holds (polled every
-/// 10 ms; e.g. "the store has N versions"), then `extra` longer, SIGKILLs and reaps it.
-/// Waiting on a condition rather than a fixed delay keeps the kill mid-run in fast
-/// (release) and slow (sanitizer) builds alike. @return true if it was killed mid-run.
-template <class Ready>
-bool KillWhen(const std::vector<std::string>& args, Ready&& ready, std::chrono::milliseconds extra,
-              std::chrono::seconds timeout = std::chrono::seconds(120)) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    std::vector<char*> argv{const_cast<char*>(STRATA_BIN)};
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    if (!freopen("/dev/null", "w", stdout)) _exit(126);
-    execv(STRATA_BIN, argv.data());
-    _exit(127);
-  }
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  int status = 0;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (waitpid(pid, &status, WNOHANG) == pid) return false;  // finished before the kill
-    if (ready()) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  std::this_thread::sleep_for(extra);
-  const bool alive = kill(pid, SIGKILL) == 0;
-  waitpid(pid, &status, 0);
-  return alive && WIFSIGNALED(status);
-}
-
-/// Committed versions in a store, 0 if there is none (yet).
-size_t VersionCount(const std::string& store) {
-  if (!fs::exists(fs::path(store) / "store.sqlite")) return 0;
-  auto s = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kRead);
-  if (!s.ok()) return 0;
-  auto v = (*s)->Versions();
-  return v.ok() ? v->size() : 0;
-}
 
 class IngestCli : public ::testing::Test {
  protected:
@@ -77,17 +31,6 @@ class IngestCli : public ::testing::Test {
   static void TearDownTestSuite() { fs::remove_all(dir_); }
   static std::string Log() { return (dir_ / "sim/survey.slog").string(); }
   static std::string Poses() { return (dir_ / "sim/truth/trajectory.tum").string(); }
-  /// A store from an uninterrupted ingest with versions every 2 s.
-  static std::string Reference() {
-    const std::string store = (dir_ / "store-reference").string();
-    if (!fs::exists(fs::path(store) / "store.sqlite")) {
-      EXPECT_EQ(Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
-                       " --version-every 2")
-                    .exit_code,
-                0);
-    }
-    return store;
-  }
   static fs::path dir_;
 };
 fs::path IngestCli::dir_;
@@ -197,58 +140,6 @@ TEST_F(IngestCli, NoPosesAndNoNavigationIsADataError) {
   EXPECT_NE(r.out.find("no IMU records"), std::string::npos) << r.out;
 }
 
-/// The leaves of a store's latest version, as records.
-std::vector<std::string> FinalLeaves(const std::string& store_dir, size_t* versions) {
-  auto s = strata::mapping::OpenSqliteStore(store_dir, strata::mapping::OpenMode::kRead);
-  EXPECT_TRUE(s.ok());
-  auto v = (*s)->Versions();
-  *versions = v->size();
-  strata::mapping::TsdfVolume volume((*s)->site().tsdf);
-  EXPECT_TRUE((*s)->Reconstruct(v->back().id, volume).ok());
-  return strata::mapping::EncodeLeaves(volume, volume.AllLeaves());
-}
-
-bool SameFinalGrid(const std::string& a, const std::string& b) {
-  size_t na = 0, nb = 0;
-  const bool same = FinalLeaves(a, &na) == FinalLeaves(b, &nb);
-  EXPECT_EQ(na, nb);
-  return same && na == nb;
-}
-
-TEST_F(IngestCli, KillDuringIngestLeavesAConsistentStore) {
-  std::mt19937 rng(11);
-  int interrupted_with_versions = 0;
-  for (int trial = 0; trial < 4; ++trial) {
-    const std::string store = (dir_ / ("store-kill-" + std::to_string(trial))).string();
-    // Kill at a random moment after a random number of committed versions.
-    const size_t after_versions = 1 + rng() % 4;
-    const auto delay = std::chrono::milliseconds(rng() % 200);
-    const bool killed = KillWhen(
-        {"ingest", Log(), "--store", store, "--poses", Poses(), "--version-every", "2"},
-        [&] { return VersionCount(store) >= after_versions; }, delay);
-    if (!fs::exists(fs::path(store) / "store.sqlite")) continue;  // killed before creating it
-    // The store opens, every committed version verifies, and no partial version shows.
-    const auto v = Strata("verify --store " + store);
-    EXPECT_EQ(v.exit_code, 0) << "trial " << trial << ", killed " << delay.count()
-                              << " ms after version " << after_versions << ": " << v.out;
-    auto s = strata::mapping::OpenSqliteStore(store, strata::mapping::OpenMode::kWrite);
-    ASSERT_TRUE(s.ok()) << s.error().message;  // the dead writer's lock is gone
-    auto versions = (*s)->Versions();
-    ASSERT_TRUE(versions.ok());
-    if (killed && !versions->empty()) ++interrupted_with_versions;
-    for (const auto& ver : *versions) {
-      strata::mapping::TsdfVolume rebuilt((*s)->site().tsdf);
-      EXPECT_TRUE((*s)->Reconstruct(ver.id, rebuilt).ok());
-    }
-    s->reset();
-    // Ingesting the log again completes the job: the same versions as an uninterrupted
-    // run, and the same final grid, bit for bit.
-    const auto again = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
-                              " --version-every 2");
-    ASSERT_EQ(again.exit_code, 0) << again.out;
-    EXPECT_TRUE(SameFinalGrid(store, Reference()));
-  }
-  EXPECT_GT(interrupted_with_versions, 0) << "no kill landed mid-ingest; adjust the delays";
-}
+// The kill -9 test is in crash_recovery_test.cpp (reliability_test).
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 
+#include <cmath>
 #include <stdexcept>
 
 #include "strata/ingest/crc32c.h"
@@ -49,6 +50,10 @@ Result<void> ParseRecordPayload(const uint8_t* payload, size_t size, proto::LogR
   if (!record.has_t()) {
     return MakeError(ErrorCode::kCorrupt, "record at byte offset " + std::to_string(offset) +
                                               ": no timestamp (field t)");
+  }
+  if (!std::isfinite(record.t())) {
+    return MakeError(ErrorCode::kCorrupt, "record at byte offset " + std::to_string(offset) +
+                                              ": timestamp (field t) is not a finite number");
   }
   return {};
 }

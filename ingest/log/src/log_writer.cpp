@@ -1,6 +1,7 @@
 #include "strata/ingest/log_writer.h"
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 namespace strata::ingest {
@@ -48,6 +49,9 @@ Result<void> LogWriter::WriteBytes(const std::string& bytes) {
 Result<void> LogWriter::Write(const proto::LogRecord& record) {
   if (!record.has_t()) {
     return MakeError(ErrorCode::kInvalidArgument, "log record without a timestamp");
+  }
+  if (!std::isfinite(record.t())) {
+    return MakeError(ErrorCode::kInvalidArgument, "log record whose timestamp is not finite");
   }
   if (record.ByteSizeLong() > kMaxRecordBytes) {
     return MakeError(ErrorCode::kInvalidArgument,

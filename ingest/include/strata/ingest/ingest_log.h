@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "strata/ingest/log_reader.h"
 #include "strata/ingest/scan_prep.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
@@ -40,11 +41,17 @@ struct IngestSummary {
   ScanPrepStats prep;
   mapping::IntegrationStats tsdf;
   uint64_t truncated_bytes = 0;
+  /// Scan records dropped as duplicates: the same bytes as one already read (a record
+  /// logged twice is integrated once).
+  uint64_t duplicates = 0;
+  /// --skip-corrupt: the byte ranges skipped as corrupt (offset, bytes, why).
+  std::vector<SkippedRange> skipped;
 };
 
 /// Runs the pipeline. `progress` gets the fraction of the log read. Errors: the log's
-/// (kIo, kCorrupt, ...), the store's (kConflict for a second writer), kInvalidArgument
-/// (no poses, bad trajectory).
+/// (kIo, kCorrupt, ...), the store's (kConflict for a second writer, kIo naming the store
+/// for a full disk or a read-only store), kInvalidArgument (no poses, bad trajectory, a
+/// log of another site than the store's: nothing is written).
 Result<IngestSummary> IngestLog(const IngestOptions& options,
                                 const std::function<void(double)>& progress = nullptr);
 
