@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Soak test of `strata serve`: mixed read load while logs are POSTed to /api/v1/ingest
-# continuously, for MINUTES minutes (issue 10). Not run in CI.
+# continuously, for MINUTES minutes (issue 10). `make test` runs it for 2 minutes with
+# SOAK_CHECK=1.
 #   bench/soak.sh MINUTES [BUILD_DIR]     (MINUTES may be fractional: 0.5)
 # 1. Simulates the `small` site (seed 1) and ingests it (truth poses, a version every 20 s),
 #    then K=4 short second surveys of the same site (--base, seeds 2..5, 90 s of data each)
@@ -165,6 +166,22 @@ out["ingest"] = {"posts": len(ing), "new": sum(l[0] == "201" for l in ing),
                  "seconds_max": max([float(l[1]) for l in ok] or [0])}
 out["errors"] = out["reads"]["errors"] + out["ingest"]["failed"]
 print(json.dumps(out))
+open(d + "/summary.json", "w").write(json.dumps(out))
 PY
 latest=$(curl -sf "$base/api/v1/versions?limit=1" | python3 -c "import json,sys; print(json.load(sys.stdin)['latest'])")
 echo "soak: the store has $latest versions at the end" >&2
+# SOAK_CHECK=1 (CI): fail on any error, and on memory growth after the first minute
+# beyond 64 MB (caches are full by then; runs of 2 minutes or more).
+if [ "${SOAK_CHECK:-0}" = 1 ]; then
+  python3 - "$dir/summary.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+growth = s["rss_mb"]["growth_after_first_minute"]
+bad = []
+if s["errors"]: bad.append(f"{s['errors']} errors")
+if growth is not None and growth > 64: bad.append(f"{growth} MB of growth after the first minute")
+if bad:
+    print("soak: FAILED: " + ", ".join(bad)); sys.exit(1)
+print("soak: ok (no errors, no growth beyond the caches)")
+PY
+fi
