@@ -49,10 +49,14 @@ unit: build
 fuzz: setup
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
 
-# Fuzzers and the browser tests first, so that ctest's summary closes the output.
+# Fuzzers, the browser tests and a bounded soak (mixed reads while ingesting; fails on
+# any error or on memory growth past the caches) first, so that ctest's summary closes
+# the output.
+SOAK_MINUTES ?= 2
 test: build
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
 	tests/e2e/run.sh $(BUILD)
+	SOAK_CHECK=1 bench/soak.sh $(SOAK_MINUTES) $(BUILD)
 	ctest --preset $(PRESET) -j2
 
 bench: build

@@ -8,6 +8,7 @@ add_executable(strata
   cmd_eval.cpp
   cmd_consistency.cpp
   cmd_localize.cpp
+  cmd_slam.cpp
   cmd_export.cpp
   cmd_serve.cpp
   cmd_client.cpp)

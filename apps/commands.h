@@ -43,6 +43,8 @@ void RegisterStoreCommands(CLI::App& app);
 void RegisterEvalCommands(CLI::App& app);
 /// `strata eval consistency`, under the `eval` command.
 void AddConsistencyCommand(CLI::App* eval);
+/// `strata slam`.
+void RegisterSlamCommand(CLI::App& app);
 /// `strata serve`, `strata token add`.
 void RegisterServeCommands(CLI::App& app);
 /// `strata fetch`, `strata watch` (clients/cpp).

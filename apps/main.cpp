@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   strata::apps::RegisterStoreCommands(app);
   strata::apps::RegisterEvalCommands(app);
   strata::apps::RegisterLocalizeCommand(app);
+  strata::apps::RegisterSlamCommand(app);
   strata::apps::RegisterExportCommands(app);
   strata::apps::RegisterServeCommands(app);
   strata::apps::RegisterClientCommands(app);

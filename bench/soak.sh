@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Soak test of `strata serve`: mixed read load while logs are POSTed to /api/v1/ingest
 # continuously, for MINUTES minutes (issue 10). `make test` runs it for 2 minutes with
-# SOAK_CHECK=1.
+# SOAK_CHECK=1 (fails on any error or on memory growth after the first minute).
 #   bench/soak.sh MINUTES [BUILD_DIR]     (MINUTES may be fractional: 0.5)
 # 1. Simulates the `small` site (seed 1) and ingests it (truth poses, a version every 20 s),
 #    then K=4 short second surveys of the same site (--base, seeds 2..5, 90 s of data each)

@@ -12,6 +12,8 @@ add_library(strata_ingest STATIC
   src/pose_trajectory.cpp
   src/registration.cpp
   src/scan_prep.cpp
+  src/slam.cpp
+  src/slam_io.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)

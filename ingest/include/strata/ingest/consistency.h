@@ -72,6 +72,21 @@ Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string
                                                                std::vector<ConsistencyPass>& passes,
                                                                const ScanPrepConfig& prep = {});
 
+/// PointsByPass's soundings with the time of the scan each came from.
+struct TimedPoints {
+  std::vector<Eigen::Vector3f> points;
+  std::vector<double> t_s;  ///< one per point
+};
+
+/// As PointsByPass, each point with its scan time (for drift correction, ingest/slam.h).
+/// `stats`, if given, gets the preparation counts; scans outside the trajectory (before its
+/// first pass or without a pose) count as `no_pose` whether their pass is used or not.
+Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
+                                                   const PoseTrajectory& poses,
+                                                   std::vector<ConsistencyPass>& passes,
+                                                   const ScanPrepConfig& prep = {},
+                                                   ScanPrepStats* stats = nullptr);
+
 /// Steps 2-4 for the scans of the log at `log_path` along `poses`. Errors: the log's
 /// (kIo, kCorrupt, ...), kInvalidArgument for options out of range, kNotFound when no two
 /// passes overlap (nothing to compare).

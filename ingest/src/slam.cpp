@@ -1,0 +1,397 @@
+// Continuous-time semi-rigid SLAM (ingest/slam.h): nodes, soundings, correspondences,
+// priors and the sparse solve.
+#include "strata/ingest/slam.h"
+
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/point_types.h>
+
+#include <Eigen/Dense>
+#include <Eigen/Sparse>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <unordered_map>
+
+namespace strata::ingest {
+
+namespace {
+
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+/// The nodes of the correction: times, current positions (rotation centres), and the
+/// correction accumulated over the iterations [w v].
+struct Nodes {
+  double t0 = 0, spacing = 1;
+  std::vector<double> t;
+  std::vector<Eigen::Vector3d> c;
+  std::vector<Vec6> acc;
+  size_t size() const { return t.size(); }
+  /// The two nodes around `time` and their weights (clamped at the ends).
+  void Weights(double time, int& a, double& ua, int& b, double& ub) const {
+    const int n = static_cast<int>(t.size());
+    a = std::clamp(static_cast<int>(std::floor((time - t0) / spacing)), 0, n - 2);
+    b = a + 1;
+    ub = std::clamp((time - t[a]) / (t[b] - t[a]), 0.0, 1.0);
+    ua = 1 - ub;
+  }
+};
+
+/// `x` moved by the node update `d` of node with centre `c`, weighted by `u`.
+Eigen::Vector3d Moved(const Vec6& d, const Eigen::Vector3d& c, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d w = d.head<3>();
+  const double angle = w.norm();
+  const Eigen::Matrix3d R = angle > 0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix()
+                                      : Eigen::Matrix3d::Identity();
+  return R * (x - c) + c + d.tail<3>();
+}
+
+/// `x` at `time` under the node updates `delta` (interpolated between its two nodes).
+Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Vec6>& delta, double time,
+                      const Eigen::Vector3d& x) {
+  int a, b;
+  double ua, ub;
+  nodes.Weights(time, a, ua, b, ub);
+  return ua * Moved(delta[a], nodes.c[a], x) + ub * Moved(delta[b], nodes.c[b], x);
+}
+
+struct PassCloud {
+  std::vector<Eigen::Vector3d> p;
+  std::vector<double> t;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  Eigen::AlignedBox3d box;
+  std::vector<int8_t> normal_state;  // 0 not computed, 1 ok, -1 not planar
+  std::vector<Eigen::Vector3d> normal;
+
+  void Rebuild() {
+    cloud.reset(new pcl::PointCloud<pcl::PointXYZ>);
+    cloud->reserve(p.size());
+    box.setEmpty();
+    for (const auto& x : p) {
+      cloud->push_back(pcl::PointXYZ(static_cast<float>(x.x()), static_cast<float>(x.y()),
+                                     static_cast<float>(x.z())));
+      box.extend(x);
+    }
+    tree.setInputCloud(cloud);
+    // Normals are kept from the first iteration: the corrections hardly turn a pass.
+    if (normal_state.empty()) {
+      normal_state.assign(p.size(), 0);
+      normal.resize(p.size());
+    }
+  }
+
+  /// The normal at point `i` from its `k` neighbours; false where they are not planar.
+  bool Normal(int i, int k, double radius, Eigen::Vector3d& n) {
+    if (normal_state[i] == 0) {
+      std::vector<int> idx;
+      std::vector<float> d2;
+      normal_state[i] = -1;
+      if (tree.nearestKSearch((*cloud)[i], k, idx, d2) >= 5) {
+        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+        int m = 0;
+        for (size_t j = 0; j < idx.size(); ++j)
+          if (d2[j] <= radius * radius) mean += p[idx[j]], ++m;
+        if (m >= 5) {
+          mean /= m;
+          Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+          for (size_t j = 0; j < idx.size(); ++j)
+            if (d2[j] <= radius * radius)
+              cov += (p[idx[j]] - mean) * (p[idx[j]] - mean).transpose();
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov / m);
+          const Eigen::Vector3d ev = es.eigenvalues();
+          if (ev(0) < 0.1 * ev(1)) {
+            normal[i] = es.eigenvectors().col(0);
+            normal_state[i] = 1;
+          }
+        }
+      }
+    }
+    n = normal[i];
+    return normal_state[i] == 1;
+  }
+};
+
+/// One row of the linearised point-to-plane residual: up to four node Jacobians.
+struct Row {
+  int node[4];
+  Vec6 j[4];
+  int n = 0;
+  void Add(int k, const Vec6& v) {
+    for (int i = 0; i < n; ++i)
+      if (node[i] == k) {
+        j[i] += v;
+        return;
+      }
+    node[n] = k;
+    j[n++] = v;
+  }
+};
+
+/// A correspondence: point `sp` of pass `src`, point `dp` of pass `dst`, the residual.
+struct Corr {
+  uint32_t src, sp, dst, dp;
+  float r0;
+};
+
+Vec6 Jac(const Eigen::Vector3d& x, const Eigen::Vector3d& c, const Eigen::Vector3d& n, double u) {
+  Vec6 v;
+  v.head<3>() = u * (x - c).cross(n);
+  v.tail<3>() = u * n;
+  return v;
+}
+
+PoseSigma SigmaAt(const std::vector<PoseSigma>& s, double t, const PoseSigma& def) {
+  if (s.empty()) return def;
+  auto it = std::lower_bound(s.begin(), s.end(), t,
+                             [](const PoseSigma& a, double time) { return a.t_s < time; });
+  if (it == s.begin()) return s.front();
+  if (it == s.end()) return s.back();
+  const PoseSigma& b = *it;
+  const PoseSigma& a = *(it - 1);
+  const double u = b.t_s > a.t_s ? (t - a.t_s) / (b.t_s - a.t_s) : 0;
+  PoseSigma out;
+  out.t_s = t;
+  out.pos_m = (1 - u) * a.pos_m + u * b.pos_m;
+  out.rot_rad = (1 - u) * a.rot_rad + u * b.rot_rad;
+  return out;
+}
+
+/// Per pass: one point per voxel (the first), so that dense passes do not dominate.
+PassCloud Subsample(const TimedPoints& in, double voxel) {
+  PassCloud out;
+  std::unordered_map<uint64_t, char> seen;
+  seen.reserve(in.points.size() / 4);
+  for (size_t i = 0; i < in.points.size(); ++i) {
+    const Eigen::Vector3f& x = in.points[i];
+    auto key = [&](float v) {
+      return static_cast<uint64_t>(static_cast<int64_t>(std::floor(v / voxel)) & 0x1fffff);
+    };
+    const uint64_t k = key(x.x()) << 42 | key(x.y()) << 21 | key(x.z());
+    if (!seen.emplace(k, 1).second) continue;
+    out.p.push_back(x.cast<double>());
+    out.t.push_back(in.t_s[i]);
+  }
+  return out;
+}
+
+}  // namespace
+
+Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajectory& poses,
+                                const SlamOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!(o.node_spacing_s > 0.05) || !(o.voxel_m > 0.01) || !(o.max_corr_dist_m > 0) ||
+      o.iterations < 1 || o.normal_neighbours < 5 || !(o.huber_m > 0) || !(o.point_sigma_m > 0) ||
+      !(o.odo_sigma_pos_m > 0) || !(o.odo_sigma_rot_rad > 0))
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "slam: node spacing > 0.05 s, voxel > 0.01 m, a positive correspondence "
+                     "distance, Huber threshold and sigmas, >= 1 iteration and >= 5 normal "
+                     "neighbours are needed");
+  if (poses.size() < 2 || poses.back_time() - poses.front_time() < o.node_spacing_s)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "slam: the trajectory is shorter than one node spacing");
+  SlamResult result;
+  SlamReport& rep = result.report;
+  std::vector<ConsistencyPass> passes = SplitPasses(poses, o.consistency);
+  ScanPrepStats stats;
+  auto timed = TimedPointsByPass(log_path, poses, passes, o.consistency.prep, &stats);
+  if (!timed) return timed.error();
+  if (stats.no_pose * 10 > stats.scans)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "slam: the trajectory does not cover the scans of " + log_path + ": " +
+                         std::to_string(stats.no_pose) + " of " + std::to_string(stats.scans) +
+                         " scans have no pose");
+  std::vector<PassCloud> clouds;
+  for (size_t k = 0; k < timed->size(); ++k) {
+    if (!passes[k].used || (*timed)[k].points.empty()) continue;
+    rep.points += (*timed)[k].points.size();
+    clouds.push_back(Subsample((*timed)[k], o.voxel_m));
+    rep.points_subsampled += clouds.back().p.size();
+  }
+  timed->clear();
+  rep.passes_used = clouds.size();
+  if (clouds.size() < 2)
+    return MakeError(ErrorCode::kNotFound,
+                     "slam: fewer than two passes with soundings in " + log_path);
+
+  Nodes nodes;
+  nodes.t0 = poses.front_time();
+  nodes.spacing = o.node_spacing_s;
+  for (double t = nodes.t0; t < poses.back_time() - 0.25 * o.node_spacing_s; t += o.node_spacing_s)
+    nodes.t.push_back(t);
+  nodes.t.push_back(poses.back_time());
+  for (double t : nodes.t) nodes.c.push_back(poses.At(t, 1e12)->p_map);
+  nodes.acc.assign(nodes.size(), Vec6::Zero());
+  const int K = static_cast<int>(nodes.size());
+  rep.nodes = nodes.size();
+
+  // Prior information per node (absolute) and per step (odometry), [w v] order.
+  std::vector<Vec6> abs_info(nodes.size());
+  for (size_t k = 0; k < nodes.size(); ++k) {
+    const PoseSigma s = SigmaAt(o.prior_sigmas, nodes.t[k], o.default_sigma);
+    for (int i = 0; i < 3; ++i) {
+      abs_info[k](i) = 1 / std::pow(std::max(s.rot_rad(i), o.min_sigma_rot_rad), 2);
+      abs_info[k](3 + i) = 1 / std::pow(std::max(s.pos_m(i), o.min_sigma_pos_m), 2);
+    }
+  }
+  Vec6 odo_info;
+  odo_info << Eigen::Vector3d::Constant(1 / (o.odo_sigma_rot_rad * o.odo_sigma_rot_rad)),
+      Eigen::Vector3d::Constant(1 / (o.odo_sigma_pos_m * o.odo_sigma_pos_m));
+
+  std::vector<Pose> out_poses = poses.poses();
+  const std::vector<double>& out_t = poses.times();
+  const double point_info = 1 / (o.point_sigma_m * o.point_sigma_m);
+  const double normal_radius = 4 * o.voxel_m;
+  for (int iter = 0; iter < o.iterations; ++iter) {
+    for (auto& c : clouds) c.Rebuild();
+    std::unordered_map<int64_t, Mat6> blocks;
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(6 * K);
+    auto block = [&](int a, int b) -> Mat6& {
+      auto [it, fresh] = blocks.try_emplace(static_cast<int64_t>(a) * K + b);
+      if (fresh) it->second.setZero();
+      return it->second;
+    };
+    SlamIteration it_rep;
+    double sum_sq = 0;
+    std::vector<float> abs_r;
+    std::vector<Corr> rows;
+    std::vector<int> idx(1);
+    std::vector<float> d2(1);
+    const double max_d2 = o.max_corr_dist_m * o.max_corr_dist_m;
+    for (size_t i = 0; i < clouds.size(); ++i)
+      for (size_t j = i + 1; j < clouds.size(); ++j) {
+        PassCloud& src = clouds[i];
+        PassCloud& dst = clouds[j];
+        Eigen::AlignedBox3d reach = dst.box;
+        reach.min().array() -= o.max_corr_dist_m;
+        reach.max().array() += o.max_corr_dist_m;
+        if (!reach.intersects(src.box)) continue;
+        for (size_t s = 0; s < src.p.size(); ++s) {
+          const Eigen::Vector3d& p = src.p[s];
+          if (!reach.contains(p)) continue;
+          if (dst.tree.nearestKSearch((*src.cloud)[s], 1, idx, d2) < 1 || d2[0] > max_d2) continue;
+          Eigen::Vector3d n;
+          if (!dst.Normal(idx[0], o.normal_neighbours, normal_radius, n)) continue;
+          const Eigen::Vector3d& q = dst.p[idx[0]];
+          const double r0 = n.dot(p - q);
+          rows.push_back({static_cast<uint32_t>(i), static_cast<uint32_t>(s),
+                          static_cast<uint32_t>(j), static_cast<uint32_t>(idx[0]),
+                          static_cast<float>(r0)});
+          sum_sq += r0 * r0;
+          abs_r.push_back(static_cast<float>(std::abs(r0)));
+        }
+      }
+    it_rep.correspondences = rows.size();
+    if (it_rep.correspondences == 0)
+      return MakeError(ErrorCode::kNotFound, "slam: no two passes of " + log_path +
+                                                 " overlap within " +
+                                                 std::to_string(o.max_corr_dist_m) + " m");
+    it_rep.residual_rms_m = std::sqrt(sum_sq / static_cast<double>(it_rep.correspondences));
+    std::nth_element(abs_r.begin(), abs_r.begin() + static_cast<std::ptrdiff_t>(abs_r.size() / 2),
+                     abs_r.end());
+    it_rep.residual_median_m = abs_r[abs_r.size() / 2];
+    // Outliers (a wall matched to the floor, a spike) are left out; Huber for the rest.
+    const double gate = std::max(o.outlier_gate * 1.4826 * it_rep.residual_median_m, o.huber_m);
+    for (const Corr& corr : rows) {
+      const double r0 = corr.r0;
+      if (std::abs(r0) > gate) {
+        ++it_rep.outliers;
+        continue;
+      }
+      const PassCloud& src = clouds[corr.src];
+      const PassCloud& dst = clouds[corr.dst];
+      const Eigen::Vector3d& p = src.p[corr.sp];
+      const Eigen::Vector3d& q = dst.p[corr.dp];
+      const Eigen::Vector3d& n = dst.normal[corr.dp];
+      Row row;
+      int a, b;
+      double ua, ub;
+      nodes.Weights(src.t[corr.sp], a, ua, b, ub);
+      row.Add(a, Jac(p, nodes.c[a], n, ua));
+      row.Add(b, Jac(p, nodes.c[b], n, ub));
+      nodes.Weights(dst.t[corr.dp], a, ua, b, ub);
+      row.Add(a, -Jac(q, nodes.c[a], n, ua));
+      row.Add(b, -Jac(q, nodes.c[b], n, ub));
+      const double w = point_info * (std::abs(r0) <= o.huber_m ? 1.0 : o.huber_m / std::abs(r0));
+      for (int x = 0; x < row.n; ++x) {
+        g.segment<6>(6 * row.node[x]) += w * r0 * row.j[x];
+        for (int y = 0; y < row.n; ++y)
+          block(row.node[x], row.node[y]) += w * row.j[x] * row.j[y].transpose();
+      }
+    }
+    for (int k = 0; k < K; ++k) {
+      block(k, k).diagonal() += abs_info[k];
+      g.segment<6>(6 * k) += abs_info[k].cwiseProduct(nodes.acc[k]);
+      if (k + 1 < K) {
+        const Vec6 e = nodes.acc[k + 1] - nodes.acc[k];
+        block(k, k).diagonal() += odo_info;
+        block(k + 1, k + 1).diagonal() += odo_info;
+        block(k, k + 1).diagonal() -= odo_info;
+        block(k + 1, k).diagonal() -= odo_info;
+        g.segment<6>(6 * k) -= odo_info.cwiseProduct(e);
+        g.segment<6>(6 * (k + 1)) += odo_info.cwiseProduct(e);
+      }
+    }
+    std::vector<Eigen::Triplet<double>> trip;
+    trip.reserve(blocks.size() * 36);
+    for (const auto& [key, m] : blocks) {
+      const int a = static_cast<int>(key / K), b = static_cast<int>(key % K);
+      for (int r = 0; r < 6; ++r)
+        for (int c = 0; c < 6; ++c)
+          if (m(r, c) != 0) trip.emplace_back(6 * a + r, 6 * b + c, m(r, c));
+    }
+    Eigen::SparseMatrix<double> H(6 * K, 6 * K);
+    H.setFromTriplets(trip.begin(), trip.end());
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(H);
+    if (solver.info() != Eigen::Success)
+      return MakeError(ErrorCode::kInternal, "slam: the normal equations are singular");
+    const Eigen::VectorXd dx = solver.solve(-g);
+    if (!dx.allFinite())
+      return MakeError(ErrorCode::kInternal, "slam: the solve did not give a finite update");
+    std::vector<Vec6> delta(nodes.size());
+    for (int k = 0; k < K; ++k) {
+      delta[k] = dx.segment<6>(6 * k);
+      nodes.acc[k] += delta[k];
+      it_rep.max_update_rot_rad = std::max(it_rep.max_update_rot_rad, delta[k].head<3>().norm());
+      it_rep.max_update_pos_m = std::max(it_rep.max_update_pos_m, delta[k].tail<3>().norm());
+    }
+    // Apply: soundings, output poses, then the node centres.
+    for (auto& c : clouds)
+      for (size_t s = 0; s < c.p.size(); ++s) c.p[s] = Apply(nodes, delta, c.t[s], c.p[s]);
+    for (size_t s = 0; s < out_poses.size(); ++s) {
+      int a, b;
+      double ua, ub;
+      nodes.Weights(out_t[s], a, ua, b, ub);
+      Pose& P = out_poses[s];
+      const Eigen::Vector3d w = ua * delta[a].head<3>() + ub * delta[b].head<3>();
+      P.p_map = Apply(nodes, delta, out_t[s], P.p_map);
+      if (w.norm() > 0)
+        P.q_map_body =
+            (Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w / w.norm())) * P.q_map_body)
+                .normalized();
+    }
+    for (int k = 0; k < K; ++k) nodes.c[k] = Moved(delta[k], nodes.c[k], nodes.c[k]);
+    rep.iterations.push_back(it_rep);
+    if (it_rep.max_update_pos_m < o.min_update_m &&
+        it_rep.max_update_rot_rad * 10 < o.min_update_m)  // 1 mm per 10 m lever
+      break;
+  }
+  for (const Vec6& a : nodes.acc) {
+    rep.max_correction_rot_rad = std::max(rep.max_correction_rot_rad, a.head<3>().norm());
+    rep.max_correction_pos_m = std::max(rep.max_correction_pos_m, a.tail<3>().norm());
+  }
+  result.trajectory = PoseTrajectory(out_t, std::move(out_poses));
+  if (o.evaluate_consistency) {
+    auto before = EvaluateConsistency(log_path, poses, o.consistency);
+    auto after = EvaluateConsistency(log_path, result.trajectory, o.consistency);
+    if (before && after) {
+      rep.consistency_evaluated = true;
+      rep.consistency_before = *before;
+      rep.consistency_after = *after;
+    }
+  }
+  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace strata::ingest
