@@ -109,44 +109,6 @@ std::vector<ConsistencyPass> SplitPasses(const PoseTrajectory& poses, const Cons
   return out;
 }
 
-Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
-                                                               const PoseTrajectory& poses,
-                                                               std::vector<ConsistencyPass>& passes,
-                                                               const ScanPrepConfig& prep_config) {
-  std::vector<double> starts;
-  for (const auto& p : passes) starts.push_back(p.t0_s);
-  auto reader = LogReader::Open(log_path, {});
-  if (!reader) return reader.error();
-  ScanPreparer prep((*reader)->header(), prep_config);
-  std::vector<std::vector<Eigen::Vector3f>> out(passes.size());
-  proto::LogRecord r;
-  while (true) {
-    auto next = (*reader)->Next(r);
-    if (!next) return next.error();
-    if (!*next) break;
-    if (r.has_sound_speed_profile()) {
-      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
-      continue;
-    }
-    if (!r.has_multibeam() && !r.has_range_scan()) continue;
-    const auto it = std::upper_bound(starts.begin(), starts.end(), r.t());
-    if (it == starts.begin()) continue;
-    const size_t k = static_cast<size_t>(it - starts.begin()) - 1;
-    if (!passes[k].used) continue;
-    const auto pose = poses.At(r.t());
-    if (!pose) {
-      prep.CountNoPose(r);
-      continue;
-    }
-    const PreparedScan scan = prep.Prepare(r, *pose);
-    if (scan.points_map.empty()) continue;
-    ++passes[k].scans;
-    passes[k].points += scan.points_map.size();
-    out[k].insert(out[k].end(), scan.points_map.begin(), scan.points_map.end());
-  }
-  return out;
-}
-
 Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
                                                    const PoseTrajectory& poses,
                                                    std::vector<ConsistencyPass>& passes,
@@ -184,6 +146,18 @@ Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
     out[k].t_s.insert(out[k].t_s.end(), scan.points_map.size(), r.t());
   }
   if (stats) *stats = prep.stats();
+  return out;
+}
+
+Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
+                                                               const PoseTrajectory& poses,
+                                                               std::vector<ConsistencyPass>& passes,
+                                                               const ScanPrepConfig& prep) {
+  auto timed = TimedPointsByPass(log_path, poses, passes, prep);
+  if (!timed) return timed.error();
+  std::vector<std::vector<Eigen::Vector3f>> out;
+  out.reserve(timed->size());
+  for (auto& t : *timed) out.push_back(std::move(t.points));
   return out;
 }
 

@@ -73,6 +73,15 @@ inline Exit Wait(pid_t pid) {
   return {-1, WIFSIGNALED(status) ? WTERMSIG(status) : 0};
 }
 
+/// A fresh, empty directory for one test: /tmp/strata-NAME-PID.
+inline fs::path TempDir(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("strata-" + name + "-" + std::to_string(getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
 inline std::string Slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::stringstream ss;

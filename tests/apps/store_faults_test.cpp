@@ -23,14 +23,6 @@ namespace fs = std::filesystem;
 using namespace strata::testing;
 using strata::mapping::VersionRecord;
 
-fs::path TempDir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("strata-" + name + "-" + std::to_string(getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
-
 TEST(StoreFaults, DiskFullMidIngestFailsClearlyAndTheStoreResumes) {
   const std::string log = SmallLog(), poses = SmallPoses();
   Reference ref(SmallReference());

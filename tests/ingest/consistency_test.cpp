@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <numbers>
 
-#include "strata/sim/simulator.h"
+#include "small_survey.h"
 
 namespace strata::ingest {
 namespace {
@@ -58,21 +58,7 @@ TEST(Consistency, PassesAreTheLinesBetweenTheTurns) {
   for (size_t i = 1; i < passes.size(); ++i) EXPECT_EQ(passes[i].t0_s, passes[i - 1].t1_s);
 }
 
-class ConsistencySim : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("strata-consistency-" + std::to_string(::getpid()));
-    sim::SimConfig c;
-    ASSERT_TRUE(sim::ScenarioConfig("small", c));
-    ASSERT_TRUE(sim::Simulate(c, dir_.string()).ok());
-  }
-  static void TearDownTestSuite() { fs::remove_all(dir_); }
-  static std::string Log() { return (dir_ / "survey.slog").string(); }
-  static PoseTrajectory Truth() {
-    return *PoseTrajectory::ReadTum((dir_ / "truth/trajectory.tum").string());
-  }
-  static inline fs::path dir_;
-};
+class ConsistencySim : public SmallSurvey {};
 
 TEST_F(ConsistencySim, TheTrueTrajectoryIsConsistentAndAnOffsetShowsAsItself) {
   const PoseTrajectory truth = Truth();

@@ -13,27 +13,16 @@
 #include <iomanip>
 #include <numbers>
 
+#include "small_survey.h"
 #include "strata/ingest/evaluation.h"
-#include "strata/sim/simulator.h"
 
 namespace strata::ingest {
 namespace {
 
 namespace fs = std::filesystem;
 
-class SlamSim : public ::testing::Test {
+class SlamSim : public SmallSurvey {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("strata-slam-" + std::to_string(::getpid()));
-    sim::SimConfig c;
-    ASSERT_TRUE(sim::ScenarioConfig("small", c));
-    ASSERT_TRUE(sim::Simulate(c, dir_.string()).ok());
-  }
-  static void TearDownTestSuite() { fs::remove_all(dir_); }
-  static std::string Log() { return (dir_ / "survey.slog").string(); }
-  static PoseTrajectory Truth() {
-    return *PoseTrajectory::ReadTum((dir_ / "truth/trajectory.tum").string());
-  }
   static double ApeRms(const PoseTrajectory& est, const PoseTrajectory& ref) {
     auto m = Associate(ToEvalTrajectory(ref), ToEvalTrajectory(est));
     EXPECT_TRUE(m.ok());
@@ -41,7 +30,6 @@ class SlamSim : public ::testing::Test {
     EXPECT_TRUE(r.ok());
     return r->stats.rmse;
   }
-  static inline fs::path dir_;
 };
 
 /// The interval of the used passes after the first and before the last: the "outage".

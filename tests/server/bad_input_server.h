@@ -62,18 +62,7 @@ class BadInput : public ::testing::Test {
 
   /// A token file with an ingest token and a read token (returned in that order).
   static std::pair<std::string, std::string> MakeTokens(const std::string& name, ReadAccess read) {
-    const std::string path = (root_ / name).string();
-    fs::remove(path);
-    auto ingest = AddToken(path, "asv-1", Role::kIngest);
-    auto reader = AddToken(path, "viewer", Role::kRead);
-    EXPECT_TRUE(ingest.ok() && reader.ok());
-    if (read == ReadAccess::kToken) {
-      auto file = ReadTokenFile(path);
-      EXPECT_TRUE(file.ok());
-      file->read = ReadAccess::kToken;
-      std::ofstream(path) << SerializeTokenFile(*file);
-    }
-    return {ingest.ok() ? *ingest : "", reader.ok() ? *reader : ""};
+    return WriteTokens((root_ / name).string(), read);
   }
 
   /// A server on an ephemeral port; `o.store_dir` defaults to the fixture's store.

@@ -83,6 +83,22 @@ inline http::request<http::string_body> Request(http::verb verb, const std::stri
   return r;
 }
 
+/// A new token file at `path` with an ingest token and a read token (returned in that
+/// order), reads open or token-protected.
+inline std::pair<std::string, std::string> WriteTokens(const std::string& path, ReadAccess read) {
+  fs::remove(path);
+  auto ingest = AddToken(path, "asv-1", Role::kIngest);
+  auto reader = AddToken(path, "viewer", Role::kRead);
+  EXPECT_TRUE(ingest.ok() && reader.ok());
+  if (read == ReadAccess::kToken) {
+    auto file = ReadTokenFile(path);
+    EXPECT_TRUE(file.ok());
+    file->read = ReadAccess::kToken;
+    std::ofstream(path) << SerializeTokenFile(*file);
+  }
+  return {ingest.ok() ? *ingest : "", reader.ok() ? *reader : ""};
+}
+
 /// The native-zoom tile at the centre of a TileJSON's bounds.
 inline mapping::TileId CentreTile(const json& tilejson) {
   const auto& b = tilejson.at("bounds");
@@ -251,18 +267,7 @@ class LiveServer : public ::testing::Test {
   /// A token file at `name` with an ingest token and a read token (returned in that
   /// order), reads open or token-protected.
   static std::pair<std::string, std::string> MakeTokens(const std::string& name, ReadAccess read) {
-    const std::string path = (root_ / name).string();
-    fs::remove(path);
-    auto ingest = AddToken(path, "asv-1", Role::kIngest);
-    auto reader = AddToken(path, "viewer", Role::kRead);
-    EXPECT_TRUE(ingest.ok() && reader.ok());
-    if (read == ReadAccess::kToken) {
-      auto file = ReadTokenFile(path);
-      EXPECT_TRUE(file.ok());
-      file->read = ReadAccess::kToken;
-      std::ofstream(path) << SerializeTokenFile(*file);
-    }
-    return {ingest.ok() ? *ingest : "", reader.ok() ? *reader : ""};
+    return WriteTokens((root_ / name).string(), read);
   }
   static std::string AuthPath(const std::string& name) { return (root_ / name).string(); }
 
