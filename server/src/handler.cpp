@@ -296,6 +296,12 @@ std::optional<Principal> Authenticate(const HttpRequest& req, const HandlerConte
   return ctx.auth->Authorize(*token);
 }
 
+bool IsSlowRoute(const std::string& target) {
+  // The Diff, DiffTileRoute and Verify routes of Routes().
+  return target.starts_with("/api/v1/diff") || target.starts_with("/tiles/diff/") ||
+         target.starts_with("/api/v1/verify");
+}
+
 HttpResponse HandleRequest(const HttpRequest& req, HandlerContext& ctx) {
   HttpResponse r;
   auto target = ParseTarget(req.target);

@@ -40,13 +40,6 @@ HttpRequest ToRequest(const http::request_header<>& h) {
 
 using ws_session::WsSession;
 
-/// Routes whose answer can take seconds the first time (they reconstruct versions or
-/// hash every row): diffs, diff tiles and verification.
-bool IsSlowRoute(const std::string& target) {
-  return target.starts_with("/api/v1/diff") || target.starts_with("/tiles/diff/") ||
-         target.starts_with("/api/v1/verify");
-}
-
 /// One HTTP connection: reads a header, then its body (a string, or a file for an
 /// ingest), answers with HandleRequest, or hands the socket to a WebSocket session.
 class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession> {

@@ -51,6 +51,11 @@ struct HandlerContext {
 /// ({"error": {"status", "code", "message"}}).
 HttpResponse HandleRequest(const HttpRequest& request, HandlerContext& context);
 
+/// Whether the route of `target` can take seconds the first time (it reconstructs
+/// versions or hashes every row: diffs, diff tiles, verification), so that the server
+/// runs it off its I/O threads. A prefix test, cheap enough for every request.
+bool IsSlowRoute(const std::string& target);
+
 /// The role a request's credentials carry (Authorization: Bearer), nullopt if none or
 /// invalid. Used for the routes the handler does not serve itself (POST ingest, WS).
 std::optional<Principal> Authenticate(const HttpRequest& request, const HandlerContext& context);
