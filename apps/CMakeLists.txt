@@ -7,10 +7,12 @@ add_executable(strata
   cmd_store.cpp
   cmd_eval.cpp
   cmd_consistency.cpp
+  cmd_eval_dem.cpp
   cmd_localize.cpp
   cmd_slam.cpp
   cmd_export.cpp
+  cmd_soundings.cpp
   cmd_serve.cpp
   cmd_client.cpp)
 target_link_libraries(strata PRIVATE strata::server strata::client strata::ingest strata::log strata::mapping strata::sim
-  CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt Boost::headers strata_warnings)
+  GDAL::GDAL CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt Boost::headers strata_warnings)

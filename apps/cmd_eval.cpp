@@ -255,7 +255,9 @@ void AddEvalOptions(CLI::App* cmd, EvalOptions* o, const char* est_help) {
 
 void RegisterEvalCommands(CLI::App& app) {
   auto* eval = app.add_subcommand(
-      "eval", "Trajectory accuracy: absolute and relative pose error, as the evo package");
+      "eval",
+      "Accuracy: trajectories (absolute and relative pose error, as the evo package), a "
+      "survey's cross-pass consistency, DEMs against the true terrain");
   eval->require_subcommand(1);
 
   auto ape_o = std::make_shared<EvalOptions>();
@@ -282,6 +284,7 @@ void RegisterEvalCommands(CLI::App& app) {
                 "every pose starts a pair (default: consecutive pairs)");
   rpe->callback([rpe_o] { RunEval(*rpe_o, /*rpe=*/true); });
   AddConsistencyCommand(eval);
+  AddDemEvalCommand(eval);
 
   auto co = std::make_shared<CalibrateOptions>();
   auto* cal = app.add_subcommand(

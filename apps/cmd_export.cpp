@@ -1,4 +1,4 @@
-// strata export tiles
+// strata export tiles | dem (soundings: cmd_soundings.cpp), strata diff
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -208,6 +208,7 @@ void RegisterExportCommands(CLI::App& app) {
   dem->add_option("--version", e->version, "version id (default: the latest)")
       ->check(CLI::PositiveNumber);
   dem->callback([e] { RunExportDem(*e); });
+  AddSoundingsCommand(exp);
 }
 
 }  // namespace strata::apps

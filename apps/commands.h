@@ -33,8 +33,12 @@ inline void Unwrap(Result<void> r) {
 void RegisterLogCommands(CLI::App& app);
 /// `strata simulate`.
 void RegisterSimulateCommand(CLI::App& app);
-/// `strata export tiles`.
+/// `strata export tiles|dem|soundings`, `strata diff`.
 void RegisterExportCommands(CLI::App& app);
+/// `strata export soundings`, under the `export` command.
+void AddSoundingsCommand(CLI::App* exp);
+/// `strata eval dem`, under the `eval` command.
+void AddDemEvalCommand(CLI::App* eval);
 /// `strata localize`.
 void RegisterLocalizeCommand(CLI::App& app);
 /// `strata ingest`, `strata versions`, `strata verify`.

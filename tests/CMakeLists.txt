@@ -21,7 +21,8 @@ strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
 target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib_INCLUDE_DIRS})
 
 strata_test(apps_test SOURCES apps/cli_test.cpp apps/ingest_cli_test.cpp
-  LIBS strata::log strata::mapping nlohmann_json::nlohmann_json)
+  apps/soundings_cli_test.cpp
+  LIBS strata::log strata::mapping GDAL::GDAL nlohmann_json::nlohmann_json)
 target_compile_definitions(apps_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>"
   STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(apps_test strata)
