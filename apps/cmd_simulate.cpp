@@ -13,6 +13,7 @@ struct SimulateOptions {
   std::string scenario, terrain, out, base, misalign;
   uint64_t seed = 1;
   double duration_s = 0, ssp_offset_mps = 0, water_level_m = 0, usbl_outage_s = 0;
+  double gnss_outage_s = -1;  // < 0: the scenario's
   bool noiseless = false, acoustic_image = false;
 };
 
@@ -29,6 +30,7 @@ void RunSimulate(const SimulateOptions& o) {
   config.water.ssp_logged_offset_mps = o.ssp_offset_mps;
   config.water_level_m = o.water_level_m;
   if (o.usbl_outage_s > 0) config.usbl_outage_s = o.usbl_outage_s;
+  if (o.gnss_outage_s >= 0) config.gnss_outage_s = o.gnss_outage_s;
   config.mbes.acoustic_image = o.acoustic_image;
   if (!o.misalign.empty()) {
     if (std::sscanf(o.misalign.c_str(), "%lf,%lf", &config.misalign_deg, &config.misalign_m) != 2) {
@@ -75,6 +77,10 @@ void RegisterSimulateCommand(CLI::App& app) {
                 "pings carry beams x range bins of intensity instead of detections (large)");
   cmd->add_option("--usbl-outage", o->usbl_outage_s,
                   "hrov: no USBL fixes for this many seconds in the middle of the mission");
+  cmd->add_option("--gnss-outage", o->gnss_outage_s,
+                  "surface vehicle: no GNSS fixes for this many seconds, centred on the middle "
+                  "line (bejanca: 90; 0 = none)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--noiseless", o->noiseless, "turn every sensor error off (for tests)");
   cmd->callback([o] { RunSimulate(*o); });
 }

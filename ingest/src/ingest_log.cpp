@@ -43,8 +43,11 @@ std::string CalibrationJson(const proto::LogHeader& h) {
 }
 
 std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
-                           bool has_pose_records) {
+                           bool has_pose_records, uint64_t scans_from, uint64_t scans_to) {
   return json{{"log_complete", log_complete},
+              // The log's scan records this version accounts for, [from, to) in the log's
+              // order: where an interrupted ingest resumes.
+              {"log_scan_records", {{"from", scans_from}, {"to", scans_to}}},
               {"tsdf",
                {{"voxel_m", t.voxel_m},
                 {"truncation_m", t.truncation_m},
@@ -151,17 +154,24 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   auto existing = (*store)->VersionsOfLog(out.log_sha256);
   if (!existing) return existing.error();
   // A log whose last version is marked complete is done; one that was interrupted
-  // (killed, disk full) resumes after the data time of its last committed version, which
-  // gives the same versions an uninterrupted run would have (batches restart at every
-  // version boundary).
+  // (killed, disk full) resumes after the scan records its committed versions account
+  // for, which gives the same versions an uninterrupted run would have (batches restart
+  // at every version boundary). By record position, not data time: a ping logged out of
+  // order, behind a version boundary's time, belongs to the version it was read in.
+  // Versions written before the record range was kept resume after their data time.
+  uint64_t resume_records = 0;
   double resume_after = -INFINITY;
   for (const auto& v : *existing) {
-    if (v.parameters.find("\"log_complete\":true") != std::string::npos) {
+    const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
+    if (p.is_object() && p.value("log_complete", false)) {
       out.already_ingested = true;
       for (const auto& w : *existing) out.versions.push_back(w.id);
       return out;
     }
-    resume_after = std::max(resume_after, v.data_t1_s);
+    if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object())
+      resume_records = std::max(resume_records, p["log_scan_records"].value("to", uint64_t{0}));
+    else
+      resume_after = std::max(resume_after, v.data_t1_s);
   }
   if (localize) {
     // No poses given and none in the log: fuse its navigation records (localizer.h).
@@ -187,8 +197,10 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   // Pass 2: prepare, integrate, commit.
   ScanPreparer prep(header, o.prep);
   std::vector<PreparedScan> batch;
-  double v_t0 = NAN, v_t1 = NAN;
+  double v_t0 = NAN, v_tmin = NAN, v_tmax = NAN;
   uint64_t v_scans = 0;
+  uint64_t scan_records = 0;  // scan records read so far (duplicates included)
+  uint64_t v_records_from = resume_records;
   ScanPrepStats v_prep_start;
   auto integrate = [&] {
     std::vector<mapping::ScanView> views;
@@ -204,17 +216,19 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     out.tsdf.removed += st.removed;
     batch.clear();
   };
-  auto commit = [&](bool last) -> Result<void> {
+  // Commits the scans of the records before `records_to` (those not yet committed).
+  auto commit = [&](bool last, uint64_t records_to) -> Result<void> {
     integrate();
     if (v_scans == 0) return {};
     mapping::VersionRecord v;
-    v.data_t0_s = v_t0;
-    v.data_t1_s = v_t1;
+    v.data_t0_s = v_tmin;
+    v.data_t1_s = v_tmax;
     v.vehicle = header.vehicle_id();
     v.log_name = fs::path(o.log_path).filename().string();
     v.log_sha256 = out.log_sha256;
     v.software = "strata 0.1.0";
-    v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty());
+    v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty(),
+                                  v_records_from, records_to);
     v.calibration = CalibrationJson(header);
     v.pings = v_scans;
     v.points = prep.stats().kept - v_prep_start.kept;
@@ -228,7 +242,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     if (!c) return c.error();
     out.versions.push_back(c->id);
     v_scans = 0;
-    v_t0 = v_t1 = NAN;
+    v_records_from = records_to;
+    v_t0 = v_tmin = v_tmax = NAN;
     v_prep_start = prep.stats();
     return {};
   };
@@ -248,14 +263,15 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       continue;
     }
     if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    const uint64_t record = scan_records++;
     if (!seen_scans.insert(ScanKey(r)).second) {
       ++out.duplicates;  // logged twice: integrated once
       continue;
     }
+    if (record < resume_records || r.t() <= resume_after) continue;  // in a committed version
     if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
-      if (auto c = commit(false); !c) return c.error();
+      if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
     }
-    if (r.t() <= resume_after) continue;  // already in a committed version of this log
     const auto pose = trajectory.At(r.t());
     if (!pose) {
       prep.CountNoPose(r);
@@ -264,12 +280,13 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     batch.push_back(prep.Prepare(r, *pose));
     ++out.scans;
     ++v_scans;
-    if (std::isnan(v_t0)) v_t0 = r.t();
-    v_t1 = r.t();
+    if (std::isnan(v_t0)) v_t0 = v_tmin = v_tmax = r.t();  // v_t0 opens the version
+    v_tmin = std::min(v_tmin, r.t());  // a ping logged late stays inside the data time
+    v_tmax = std::max(v_tmax, r.t());
     if (batch.size() >= o.batch_pings) integrate();
   }
-  if (auto c = commit(true); !c) return c.error();
-  out.resumed = std::isfinite(resume_after);
+  if (auto c = commit(true, scan_records); !c) return c.error();
+  out.resumed = resume_records > 0 || std::isfinite(resume_after);
   out.prep = prep.stats();
   return out;
 }

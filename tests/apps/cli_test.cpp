@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "strata/ingest/log_sample.h"
 #include "strata/ingest/log_writer.h"
@@ -122,3 +123,29 @@ TEST_F(Cli, EvalApeMatchesEvoOnFreiburgXyz) {
 }
 
 }  // namespace
+
+TEST(CliSimulate, GnssOutageLeavesNoFixInItsWindow) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("strata-cli-outage-" + std::to_string(getpid()));
+  const auto s = Strata("simulate --scenario small --gnss-outage 20 --out " + dir.string());
+  ASSERT_EQ(s.exit_code, 0) << s.out;
+  std::ifstream site(dir / "truth" / "site.json");
+  const auto w = nlohmann::json::parse(site)["surveys"][0]["gnss_outage_s"];
+  ASSERT_EQ(w.size(), 2u);
+  const double t0 = w[0].get<double>(), t1 = w[1].get<double>();
+  EXPECT_NEAR(t1 - t0, 20.0, 1e-9);
+  const auto cat = Strata("log cat " + (dir / "survey.slog").string());
+  ASSERT_EQ(cat.exit_code, 0);
+  int inside = 0, outside = 0;
+  std::istringstream lines(cat.out);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.find("\"source\":\"gnss\"") == std::string::npos) continue;
+    const double t = nlohmann::json::parse(line)["t"].get<double>();
+    (t >= t0 && t < t1 ? inside : outside)++;
+  }
+  EXPECT_EQ(inside, 0);
+  EXPECT_GT(outside, 100);
+  EXPECT_EQ(Strata("simulate --scenario small --gnss-outage -1 --out " + dir.string()).exit_code,
+            2);
+  std::filesystem::remove_all(dir);
+}

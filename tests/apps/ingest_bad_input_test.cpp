@@ -223,6 +223,51 @@ TEST_F(IngestBadInput, TimestampsGoingBackwardsOrYearsAheadAreHandled) {
   EXPECT_TRUE(AllFinite(Path("store")));
 }
 
+TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
+  // A ping logged 3 s late (its own timestamp, read after later pings) lands in a version
+  // whose predecessor's data time already covers it. An ingest killed between the two
+  // versions must still integrate it when it resumes: resume goes by record position.
+  Log log = ReadLog(SmallLog());
+  const auto pings = Pings(log);
+  const size_t q = pings[pings.size() / 2];
+  const double t_q = log.records[q].t();
+  size_t p = pings.size() / 2;  // the first ping 3 s later: the late ping is read after it
+  while (p + 1 < pings.size() && log.records[pings[p]].t() < t_q + 3) ++p;
+  const double t_p = log.records[pings[p]].t();
+  const proto::LogRecord late = log.records[q];
+  log.records.insert(log.records.begin() + static_cast<std::ptrdiff_t>(pings[p]) + 1, late);
+  log.records.erase(log.records.begin() + static_cast<std::ptrdiff_t>(q));
+  WriteLog(Path("late.slog"), log.header, log.records);
+  const std::string args = " --poses " + SmallPoses() + " --version-every 2";
+  ASSERT_EQ(Strata("ingest " + Path("late.slog") + " --store " + Path("ref") + args).exit_code, 0);
+  Reference ref(Path("ref"));
+  // The version the late ping is read in (with the ping before it), and its predecessor's
+  // data time.
+  size_t k = 0;
+  while (k < ref.versions().size() && ref.versions()[k].data_t1_s < t_p) ++k;
+  ASSERT_GT(k, 0u);
+  ASSERT_LT(k, ref.versions().size());
+  ASSERT_GE(ref.versions()[k - 1].data_t1_s, t_q) << "the late ping is not behind a boundary";
+  bool landed = false;
+  for (int attempt = 0; attempt < 5 && !landed; ++attempt) {
+    const std::string store = Path("store-" + std::to_string(attempt));
+    std::vector<strata::mapping::VersionRecord> seen;
+    const pid_t pid = Spawn({"ingest", Path("late.slog"), "--store", store, "--poses", SmallPoses(),
+                             "--version-every", "2"});
+    KillWhen(
+        pid, [&] { return StoreVersions(store).size() >= k; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (seen.size() != k) continue;  // the kill missed the window: try again
+    landed = true;
+    const auto again = Strata("ingest " + Path("late.slog") + " --store " + store + args);
+    ASSERT_EQ(again.exit_code, 0) << again.out;
+    ExpectStillThere(seen, store, "resumed");
+    ref.Check(store, /*complete=*/true, /*grids=*/false,
+              "resumed after version " + std::to_string(seen.back().id));
+  }
+  EXPECT_TRUE(landed) << "no kill landed between versions " << k << " and " << k + 1;
+}
+
 TEST_F(IngestBadInput, PingsWithZeroAndAHundredThousandBeams) {
   Log log = ReadLog(SmallLog());
   const size_t at = Pings(log)[Pings(log).size() / 2];
