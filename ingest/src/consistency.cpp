@@ -8,8 +8,6 @@
 #include <optional>
 #include <unordered_map>
 
-#include "strata/ingest/log_reader.h"
-
 namespace strata::ingest {
 
 namespace {
@@ -116,36 +114,23 @@ Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
                                                    ScanPrepStats* stats) {
   std::vector<double> starts;
   for (const auto& p : passes) starts.push_back(p.t0_s);
-  auto reader = LogReader::Open(log_path, {});
-  if (!reader) return reader.error();
-  ScanPreparer prep((*reader)->header(), prep_config);
   std::vector<TimedPoints> out(passes.size());
-  proto::LogRecord r;
-  while (true) {
-    auto next = (*reader)->Next(r);
-    if (!next) return next.error();
-    if (!*next) break;
-    if (r.has_sound_speed_profile()) {
-      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
-      continue;
-    }
-    if (!r.has_multibeam() && !r.has_range_scan()) continue;
-    const auto it = std::upper_bound(starts.begin(), starts.end(), r.t());
-    const auto pose = poses.At(r.t());
-    if (it == starts.begin() || !pose) {
-      prep.CountNoPose(r);
-      continue;
-    }
-    const size_t k = static_cast<size_t>(it - starts.begin()) - 1;
-    if (!passes[k].used) continue;
-    const PreparedScan scan = prep.Prepare(r, *pose);
-    if (scan.points_map.empty()) continue;
-    ++passes[k].scans;
-    passes[k].points += scan.points_map.size();
-    out[k].points.insert(out[k].points.end(), scan.points_map.begin(), scan.points_map.end());
-    out[k].t_s.insert(out[k].t_s.end(), scan.points_map.size(), r.t());
-  }
-  if (stats) *stats = prep.stats();
+  // The scans as ingest prepares them (a record logged twice once), binned by pass.
+  auto done = PrepareLogScans(
+      log_path, poses,
+      [&](const PreparedScan& scan) {
+        const auto it = std::upper_bound(starts.begin(), starts.end(), scan.t_s);
+        if (it == starts.begin()) return;  // before the first pass
+        const size_t k = static_cast<size_t>(it - starts.begin()) - 1;
+        if (!passes[k].used) return;
+        ++passes[k].scans;
+        passes[k].points += scan.points_map.size();
+        out[k].points.insert(out[k].points.end(), scan.points_map.begin(), scan.points_map.end());
+        out[k].t_s.insert(out[k].t_s.end(), scan.points_map.size(), scan.t_s);
+      },
+      prep_config);
+  if (!done) return done.error();
+  if (stats) *stats = done->stats;
   return out;
 }
 
