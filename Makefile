@@ -6,7 +6,7 @@ BUILD  := build/$(PRESET)
 FUZZ_SECONDS ?= 30
 STRATA := $(BUILD)/apps/strata
 
-.PHONY: setup build demo test unit fuzz bench clean
+.PHONY: setup build demo test unit fuzz sanitize sanitize-all bench clean
 
 setup:
 	./scripts/setup
@@ -49,12 +49,20 @@ unit: build
 fuzz: setup
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
 
-# Fuzzers, the browser tests and a bounded soak (mixed reads while ingesting; fails on
-# any error or on memory growth past the caches) first, so that ctest's summary closes
-# the output.
+# ASan + UBSan (preset asan): the log reader's and the server core's suites (what
+# `make test` runs), or every suite (about an hour of building on 2 cores).
+sanitize: setup
+	tests/sanitize/run.sh
+sanitize-all: setup
+	tests/sanitize/run.sh all
+
+# Fuzzers, the sanitizer suites, the browser tests and a bounded soak (mixed reads while
+# ingesting; fails on any error or on memory growth past the caches) first, so that
+# ctest's summary closes the output.
 SOAK_MINUTES ?= 2
 test: build
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
+	tests/sanitize/run.sh
 	tests/e2e/run.sh $(BUILD)
 	SOAK_CHECK=1 bench/soak.sh $(SOAK_MINUTES) $(BUILD)
 	ctest --preset $(PRESET) -j2
