@@ -84,7 +84,13 @@ Watcher::~Watcher() { Stop(); }
 void Watcher::Stop() {
   stop_ = true;
   std::lock_guard lock(mu_);
-  if (auto s = session_) net::post(s->ioc, [s] { s->Cancel(); });
+  // A weak reference: the handler lives in the session's own io_context, and one that
+  // is never run (Stop after Run returned) must not keep the session alive (a cycle
+  // LeakSanitizer found).
+  if (auto s = session_)
+    net::post(s->ioc, [w = std::weak_ptr<Session>(s)] {
+      if (auto s = w.lock()) s->Cancel();
+    });
 }
 
 Result<void> Watcher::Run(const std::function<void(const WatchEvent&)>& on_event) {
