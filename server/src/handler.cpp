@@ -288,6 +288,83 @@ HttpResponse ErrorResponse(int status, const std::string& message, const std::st
   return r;
 }
 
+std::string_view ReasonPhrase(int status) {
+  switch (status) {
+    case 100:
+      return "Continue";
+    case 101:
+      return "Switching Protocols";
+    case 200:
+      return "OK";
+    case 201:
+      return "Created";
+    case 202:
+      return "Accepted";
+    case 204:
+      return "No Content";
+    case 206:
+      return "Partial Content";
+    case 304:
+      return "Not Modified";
+    case 400:
+      return "Bad Request";
+    case 401:
+      return "Unauthorized";
+    case 403:
+      return "Forbidden";
+    case 404:
+      return "Not Found";
+    case 405:
+      return "Method Not Allowed";
+    case 409:
+      return "Conflict";
+    case 413:
+      return "Payload Too Large";
+    case 415:
+      return "Unsupported Media Type";
+    case 429:
+      return "Too Many Requests";
+    case 431:
+      return "Request Header Fields Too Large";
+    case 500:
+      return "Internal Server Error";
+    case 503:
+      return "Service Unavailable";
+    case 507:
+      return "Insufficient Storage";
+    default:
+      return "<unknown-status>";
+  }
+}
+
+std::string SerializeHead(const HttpResponse& r, bool keep_alive) {
+  std::string out;
+  out.reserve(256);
+  out += "HTTP/1.1 ";
+  out += std::to_string(r.status);
+  out += ' ';
+  out += ReasonPhrase(r.status);
+  out += "\r\nServer: strata\r\n";
+  bool has_length = false;
+  for (const auto& [k, v] : r.headers) {
+    out += k;
+    out += ": ";
+    out += v;
+    out += "\r\n";
+    if (Lower(k) == "content-length") has_length = true;
+  }
+  if (!keep_alive) out += "Connection: close\r\n";
+  // RFC 9110: no Content-Length on 1xx, 204 and 304 (Beast's prepare_payload).
+  const bool bodiless = r.status < 200 || r.status == 204 || r.status == 304;
+  if (!has_length && !bodiless) {
+    out += "Content-Length: ";
+    out += std::to_string(r.body ? r.body->size() : 0);
+    out += "\r\n";
+  }
+  out += "\r\n";
+  return out;
+}
+
 std::optional<Principal> Authenticate(const HttpRequest& req, const HandlerContext& ctx) {
   if (!ctx.auth) return std::nullopt;
   const std::string header = req.Header("authorization");  // BearerToken views into it

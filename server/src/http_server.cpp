@@ -2,16 +2,17 @@
 // (after Beast's example/websocket/server/chat-multi, Boost 1.74).
 #include "strata/server/http_server.h"
 
+#include <boost/asio/dispatch.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
-#include <boost/asio/strand.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-#include <boost/beast/http/span_body.hpp>
 #include <boost/beast/websocket.hpp>
 #include <filesystem>
+#include <list>
 #include <thread>
+#include <unordered_map>
 
 #include "server_state.h"
 #include "ws_ingest.h"
@@ -26,17 +27,70 @@ namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
 
+/// The request as the handler sees it: the method, the target and the headers the
+/// handler and the session read (copying every header cost more than the rest of a
+/// cached tile's answer).
 HttpRequest ToRequest(const http::request_header<>& h) {
   HttpRequest r;
   r.method = std::string(h.method_string());
   r.target = std::string(h.target());
-  for (const auto& f : h) {
-    std::string name(f.name_string());
-    for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    r.headers[name] = std::string(f.value());
+  static constexpr std::pair<http::field, const char*> kRead[] = {
+      {http::field::accept_encoding, "accept-encoding"},
+      {http::field::authorization, "authorization"},
+      {http::field::expect, "expect"},
+      {http::field::host, "host"},
+      {http::field::if_none_match, "if-none-match"},
+      {http::field::sec_websocket_protocol, "sec-websocket-protocol"}};
+  for (const auto& [field, name] : kRead) {
+    if (auto it = h.find(field); it != h.end()) r.headers[name] = std::string(it->value());
   }
   return r;
 }
+
+/// Whole serialized answers (head and the body's shared bytes) to GETs of DEM and mesh
+/// tiles, one cache per event loop: each loop runs on one thread, so no lock. Keyed by
+/// the target, the gzip choice and the latest version (what an unpinned URL resolves to),
+/// bounded by size, least recently used out first. Only 200s of open-read servers to
+/// requests without If-None-Match are kept; anything else takes the handler.
+class ResponseCache {
+ public:
+  struct Entry {
+    std::string head;
+    std::shared_ptr<const std::string> body;
+    std::string route;
+  };
+  explicit ResponseCache(size_t max_bytes) : max_bytes_(max_bytes) {}
+
+  const Entry* Find(const std::string& key) {
+    auto it = index_.find(key);
+    if (it == index_.end()) return nullptr;
+    order_.splice(order_.begin(), order_, it->second);
+    return &it->second->second;
+  }
+  void Put(const std::string& key, Entry e) {
+    const size_t cost = Cost(key, e);
+    if (cost > max_bytes_ / 8 || index_.count(key)) return;
+    order_.emplace_front(key, std::move(e));
+    index_.emplace(key, order_.begin());
+    bytes_ += cost;
+    while (bytes_ > max_bytes_) {
+      bytes_ -= Cost(order_.back().first, order_.back().second);
+      index_.erase(order_.back().first);
+      order_.pop_back();
+    }
+  }
+
+ private:
+  static size_t Cost(const std::string& key, const Entry& e) {
+    // The body's bytes are shared with the tile service's cache; counted anyway, so that
+    // the bound holds when that one evicts them.
+    return key.size() * 2 + e.head.size() + (e.body ? e.body->size() : 0) + 128;
+  }
+  const size_t max_bytes_;
+  size_t bytes_ = 0;
+  std::list<std::pair<std::string, Entry>> order_;
+  std::unordered_map<std::string, std::list<std::pair<std::string, Entry>>::iterator> index_;
+};
 
 using ws_session::WsSession;
 
@@ -44,8 +98,8 @@ using ws_session::WsSession;
 /// ingest), answers with HandleRequest, or hands the socket to a WebSocket session.
 class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(tcp::socket&& socket, std::shared_ptr<SharedState> state)
-      : stream_(std::move(socket)), state_(std::move(state)) {}
+  HttpSession(tcp::socket&& socket, std::shared_ptr<SharedState> state, ResponseCache* cache)
+      : stream_(std::move(socket)), state_(std::move(state)), cache_(cache) {}
   ~HttpSession() override {
     state_->Untrack(this);
     --state_->connections;
@@ -90,8 +144,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (ec == http::error::body_limit) return SendError(413, ec.message(), false);
     if (ec) return SendError(400, ec.message(), false);
     const auto& h = header_->get();
-    const HttpRequest req = ToRequest(h.base());
     keep_alive_ = h.keep_alive();
+    if (TryCached(h)) return;
+    const HttpRequest req = ToRequest(h.base());
     if (websocket::is_upgrade(h)) return Upgrade(req);
     if (h.method() == http::verb::post && h.target().starts_with("/api/v1/ingest"))
       return StartIngest(req);
@@ -125,6 +180,33 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });
+  }
+
+  /// A cached answer for a bodyless tile GET, written at once; false (and the key noted
+  /// for Send to fill) if there is none.
+  bool TryCached(const http::request_header<>& h) {
+    cache_key_.clear();
+    const std::string_view target(h.target().data(), h.target().size());
+    if (!cache_ || h.method() != http::verb::get || !keep_alive_ ||
+        !(target.starts_with("/tiles/dem/") || target.starts_with("/tiles/mesh/")) ||
+        h.count(http::field::if_none_match) || h.count(http::field::content_length) ||
+        h.count(http::field::transfer_encoding) || h.count(http::field::upgrade) ||
+        state_->ReadsNeedToken())
+      return false;
+    const auto ae = h.find(http::field::accept_encoding);
+    const bool gzip = ae != h.end() && ae->value().find("gzip") != beast::string_view::npos;
+    latest_ = state_->service->latest();
+    key_.assign(target.data(), target.size());
+    key_ += gzip ? "\n1\n" : "\n0\n";
+    key_ += std::to_string(latest_);
+    const ResponseCache::Entry* hit = cache_->Find(key_);
+    if (!hit) {
+      cache_key_ = key_;
+      return false;
+    }
+    header_.reset();
+    WriteResponse(hit->head, hit->body, true, hit->route, 200);
+    return true;
   }
 
   void Upgrade(const HttpRequest& req) {
@@ -221,29 +303,33 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   }
 
   void Send(HttpResponse r) {
-    // The body is the cache's shared bytes, not a copy (a span over them, kept alive by
-    // body_ until the write completes).
-    auto res = std::make_shared<http::response<http::span_body<const char>>>();
-    res->result(static_cast<unsigned>(r.status));
-    res->version(11);
-    res->set(http::field::server, "strata");
-    for (const auto& [k, v] : r.headers) res->insert(k, v);
-    body_bytes_ = r.body;
-    if (body_bytes_) res->body() = {body_bytes_->data(), body_bytes_->size()};
-    res->keep_alive(keep_alive_ && !state_->stopping);
-    if (res->find(http::field::content_length) == res->end()) res->prepare_payload();
+    const bool keep_alive = keep_alive_ && !state_->stopping;
+    std::string head = SerializeHead(r, keep_alive);
+    if (!cache_key_.empty() && r.status == 200 && keep_alive && r.body &&
+        state_->service->latest() == latest_)
+      cache_->Put(cache_key_, {head, r.body, r.route});
+    cache_key_.clear();
+    WriteResponse(std::move(head), r.body, keep_alive, r.route, r.status);
+  }
+
+  /// Writes a serialized head and the body's shared bytes (kept alive by body_bytes_
+  /// until the write completes; never copied).
+  void WriteResponse(std::string head, std::shared_ptr<const std::string> body, bool keep_alive,
+                     const std::string& route, int status) {
+    head_ = std::move(head);
+    body_bytes_ = std::move(body);
     const double s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
-    state_->metrics.RecordRequest(r.route, r.status, s, body_bytes_ ? body_bytes_->size() : 0);
-    response_ = res;
+    state_->metrics.RecordRequest(route, status, s, body_bytes_ ? body_bytes_->size() : 0);
+    const std::array<net::const_buffer, 2> buffers{
+        net::buffer(head_), body_bytes_ ? net::buffer(*body_bytes_) : net::const_buffer()};
     stream_.expires_after(state_->options.read_timeout);
-    http::async_write(
-        stream_, *res,
-        beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), res->keep_alive()));
+    net::async_write(
+        stream_, buffers,
+        beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), keep_alive));
   }
 
   void OnWrite(bool keep_alive, beast::error_code ec, size_t) {
-    response_.reset();
     body_bytes_.reset();
     if (ec || !keep_alive) return DoClose();
     DoRead();
@@ -260,7 +346,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::optional<http::request_parser<http::file_body>> file_;
-  std::shared_ptr<void> response_;
+  ResponseCache* cache_;  ///< this event loop's; null: none
+  std::string key_, cache_key_, head_;
+  int64_t latest_ = 0;
   std::shared_ptr<const std::string> body_bytes_;
   std::string path_;
   std::chrono::steady_clock::time_point started_{std::chrono::steady_clock::now()};
@@ -270,28 +358,50 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
 }  // namespace
 
 struct Server::Impl {
-  net::io_context ioc;
-  // Keeps the threads in run() until Stop()'s ioc.stop(): an ingest on the writer thread
-  // holds no I/O, and its answer is posted back to the session when it is done.
-  net::executor_work_guard<net::io_context::executor_type> work{ioc.get_executor()};
+  /// One event loop per thread, each run by its own thread: a connection lives on one
+  /// loop, so its handlers never run concurrently (the loop is its strand) and the
+  /// loop's response cache needs no lock. The first loop also accepts and polls.
+  struct Loop {
+    net::io_context ioc{1};
+    // Keeps the thread in run() until Stop()'s ioc.stop(): an ingest on the writer thread
+    // holds no I/O, and its answer is posted back to the session when it is done.
+    net::executor_work_guard<net::io_context::executor_type> work{ioc.get_executor()};
+    ResponseCache cache{size_t{64} << 20};
+  };
+  std::vector<std::unique_ptr<Loop>> loops;
+  size_t next_loop = 0;
   std::shared_ptr<SharedState> state;
-  tcp::acceptor acceptor{ioc};
-  net::steady_timer poll_timer{ioc};
-  net::steady_timer accept_retry{ioc};
+  std::unique_ptr<tcp::acceptor> acceptor;
+  std::unique_ptr<net::steady_timer> poll_timer, accept_retry;
   std::vector<std::thread> threads;
   std::atomic<bool> stopped{false};
   uint16_t port = 0;
   // Slow routes (IsSlowRoute). Last, so that it is joined before anything else goes.
   net::thread_pool slow_pool{2};
 
+  explicit Impl(int n) {
+    for (int i = 0; i < std::max(1, n); ++i) loops.push_back(std::make_unique<Loop>());
+    acceptor = std::make_unique<tcp::acceptor>(loops[0]->ioc);
+    poll_timer = std::make_unique<net::steady_timer>(loops[0]->ioc);
+    accept_retry = std::make_unique<net::steady_timer>(loops[0]->ioc);
+  }
+  ~Impl() {
+    // The sockets and timers before their loops.
+    acceptor.reset();
+    poll_timer.reset();
+    accept_retry.reset();
+  }
+
   void Accept() {
-    acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket s) {
-      if (!acceptor.is_open() || state->stopping) return;  // closed by Stop()
+    Loop& loop = *loops[next_loop];
+    next_loop = (next_loop + 1) % loops.size();
+    acceptor->async_accept(loop.ioc, [this, &loop](beast::error_code ec, tcp::socket s) {
+      if (!acceptor->is_open() || state->stopping) return;  // closed by Stop()
       if (ec) {
         // Out of file descriptors or a connection reset before accept: try again shortly,
         // never stop accepting.
-        accept_retry.expires_after(std::chrono::milliseconds(50));
-        accept_retry.async_wait([this](beast::error_code e) {
+        accept_retry->expires_after(std::chrono::milliseconds(50));
+        accept_retry->async_wait([this](beast::error_code e) {
           if (!e) Accept();
         });
         return;
@@ -301,15 +411,15 @@ struct Server::Impl {
         s.close(ignored);  // over the limit: refused at once
       } else {
         ++state->connections;
-        std::make_shared<HttpSession>(std::move(s), state)->Run();
+        std::make_shared<HttpSession>(std::move(s), state, &loop.cache)->Run();
       }
       Accept();
     });
   }
 
   void Poll() {
-    poll_timer.expires_after(state->options.poll_interval);
-    poll_timer.async_wait([this](beast::error_code ec) {
+    poll_timer->expires_after(state->options.poll_interval);
+    poll_timer->async_wait([this](beast::error_code ec) {
       if (ec || state->stopping) return;
       state->PollAndBroadcast();
       Poll();
@@ -326,7 +436,7 @@ Server::~Server() {
 Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   auto state = SharedState::Make(options);
   if (!state) return state.error();
-  auto impl = std::make_shared<Impl>();
+  auto impl = std::make_shared<Impl>(options.threads);
   impl->state = *state;
   impl->state->run_slow = [raw = impl.get()](std::function<void()> job) {
     net::post(raw->slow_pool, std::move(job));
@@ -344,17 +454,17 @@ Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   if (ec || port < 0 || port > 65535)
     return MakeError(ErrorCode::kInvalidArgument, "--bind: bad address " + options.bind);
   const tcp::endpoint ep(address, static_cast<uint16_t>(port));
-  impl->acceptor.open(ep.protocol(), ec);
-  if (!ec) impl->acceptor.set_option(net::socket_base::reuse_address(true), ec);
-  if (!ec) impl->acceptor.bind(ep, ec);
-  if (!ec) impl->acceptor.listen(net::socket_base::max_listen_connections, ec);
+  impl->acceptor->open(ep.protocol(), ec);
+  if (!ec) impl->acceptor->set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) impl->acceptor->bind(ep, ec);
+  if (!ec) impl->acceptor->listen(net::socket_base::max_listen_connections, ec);
   if (ec)
     return MakeError(ErrorCode::kIo, "cannot listen on " + options.bind + ": " + ec.message());
-  impl->port = impl->acceptor.local_endpoint().port();
+  impl->port = impl->acceptor->local_endpoint().port();
   impl->Accept();
   impl->Poll();
-  for (int i = 0; i < std::max(1, options.threads); ++i)
-    impl->threads.emplace_back([impl] { impl->ioc.run(); });
+  for (auto& loop : impl->loops)
+    impl->threads.emplace_back([impl, ioc = &loop->ioc] { ioc->run(); });
   return std::unique_ptr<Server>(new Server(impl));
 }
 
@@ -363,11 +473,11 @@ uint16_t Server::port() const { return impl_->port; }
 void Server::Stop() {
   if (impl_->stopped.exchange(true)) return;
   auto impl = impl_;
-  net::post(impl->ioc, [impl] {
+  net::post(impl->loops[0]->ioc, [impl] {
     beast::error_code ec;
-    impl->acceptor.close(ec);
-    impl->poll_timer.cancel();
-    impl->accept_retry.cancel();
+    impl->acceptor->close(ec);
+    impl->poll_timer->cancel();
+    impl->accept_retry->cancel();
     impl->state->stopping = true;
     impl->state->CloseAll();  // WebSockets get a close frame
   });
@@ -378,7 +488,7 @@ void Server::Stop() {
     impl->state->DrainIngest(impl->state->options.shutdown_grace);
     while (impl->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    impl->ioc.stop();
+    for (auto& loop : impl->loops) loop->ioc.stop();
   }).detach();
 }
 

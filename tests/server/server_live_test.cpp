@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "live_server.h"
+#include "strata/server/handler.h"
 
 namespace strata::server::live {
 namespace {
@@ -39,6 +40,47 @@ std::set<TileId> ChangedDem(Client& c, int64_t version, int native_zoom) {
 }
 
 std::string Header(const Response& r, http::field f) { return std::string(r[f]); }
+
+/// What Beast's serializer writes for `r` (what the server used before it serialized
+/// heads itself).
+std::string BeastHead(const HttpResponse& r, bool keep_alive) {
+  http::response<http::string_body> res;
+  res.result(static_cast<unsigned>(r.status));
+  res.version(11);
+  res.set(http::field::server, "strata");
+  for (const auto& [k, v] : r.headers) res.insert(k, v);
+  if (r.body) res.body() = *r.body;
+  res.keep_alive(keep_alive);
+  if (res.find(http::field::content_length) == res.end()) res.prepare_payload();
+  // Beast 1.74 writes "Content-Length: 0" on a 204 and a 304, which RFC 9110 forbids on a
+  // 204 (section 8.6) and which on a 304 would misstate the tile's length: left out.
+  if (r.status == 204 || r.status == 304) res.erase(http::field::content_length);
+  std::ostringstream os;
+  os << res.base();
+  return os.str();
+}
+
+TEST(SerializeHead, IsWhatBeastWritesByteForByte) {
+  const auto body = std::make_shared<const std::string>(std::string(20000, 'x'));
+  std::vector<HttpResponse> cases;
+  cases.push_back({200,
+                   {{"ETag", "\"ab12\""},
+                    {"Cache-Control", "public, max-age=31536000, immutable"},
+                    {"Content-Type", "image/png"},
+                    {"Access-Control-Allow-Origin", "*"}},
+                   body,
+                   "/tiles/dem/{z}/{x}/{y}"});
+  cases.push_back({204, {{"Cache-Control", "public, max-age=5"}}, nullptr, ""});
+  cases.push_back({304, {{"ETag", "\"ab12\""}, {"Vary", "Accept-Encoding"}}, nullptr, ""});
+  cases.push_back({200, {{"Content-Length", "20000"}}, nullptr, ""});     // a HEAD's answer
+  cases.push_back({200, {}, std::make_shared<const std::string>(), ""});  // empty body
+  for (int status : {201, 400, 401, 403, 404, 405, 409, 413, 415, 431, 500, 503})
+    cases.push_back(ErrorResponse(status, "what went wrong", "unmatched"));
+  for (const HttpResponse& r : cases)
+    for (bool keep_alive : {true, false})
+      EXPECT_EQ(SerializeHead(r, keep_alive), BeastHead(r, keep_alive))
+          << r.status << " keep-alive " << keep_alive;
+}
 
 TEST_F(LiveServer, TileJsonThenATileInsideItsBounds) {
   auto server = Start();

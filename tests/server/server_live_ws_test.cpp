@@ -1,6 +1,7 @@
 // The real server over 127.0.0.1, write and push side: WS /ws subscribers told of a
 // version a POST /api/v1/ingest committed, auth refusals (HTTP, subprotocol tokens,
 // one-time tickets) and graceful stop.
+#include <algorithm>
 #include <future>
 
 #include "live_server.h"
@@ -47,9 +48,20 @@ TEST_F(LiveServer, WsSubscriberHearsOfTheVersionAPostedLogCommitted) {
   ws.Send(R"({"type":"subscribe","layers":["dem"]})");
   Sync(ws);
 
+  // The site's top tile (the pyramid's one tile at its lowest zoom, which every version
+  // changes), unpinned, twice: the second answer comes from the server's response cache.
+  Client c(port, 60s);
+  const json tj = json::parse(c.Get("/tiles/dem.json").body());
+  json top_zoom = tj;
+  top_zoom["maxzoom"] = tj["minzoom"];
+  const mapping::TileId top = CentreTile(top_zoom);
+  const std::string top_target = "/tiles/dem/" + top.ToString() + ".png";
+  const Response before = c.Get(top_target);
+  ASSERT_EQ(before.result_int(), 200) << before.body();
+  EXPECT_EQ(c.Get(top_target).body(), before.body());
+
   const std::string log = ReadFile(SecondLog());
   ASSERT_GT(log.size(), size_t{1} << 20);  // well over the default max_body_bytes
-  Client c(port, 60s);
   const Response posted = c.Send(IngestRequest(token, log));
   ASSERT_EQ(posted.result_int(), 201) << posted.body();
   const json summary = json::parse(posted.body());
@@ -77,6 +89,15 @@ TEST_F(LiveServer, WsSubscriberHearsOfTheVersionAPostedLogCommitted) {
       json::parse(c.Get("/api/v1/versions/" + std::to_string(id) + "/changes").body());
   EXPECT_TRUE(changes["changed"].contains("mesh")) << changes;
   EXPECT_EQ(changes["changed"]["dem"], m["changed"]["dem"]);
+  // The unpinned top tile is the new version's now, not the cached answer of the old one.
+  ASSERT_NE(std::find(m["changed"]["dem"].begin(), m["changed"]["dem"].end(),
+                      json::array({top.z, top.x, top.y})),
+            m["changed"]["dem"].end());
+  const Response after = c.Get(top_target);
+  ASSERT_EQ(after.result_int(), 200);
+  EXPECT_NE(after.body(), before.body());
+  EXPECT_EQ(after.body(), c.Get(top_target + "?v=" + std::to_string(id)).body());
+  EXPECT_EQ(before.body(), c.Get(top_target + "?v=" + std::to_string(versions_)).body());
 
   // The same log again: found, not ingested twice.
   const Response again = c.Send(IngestRequest(token, log));

@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -59,6 +60,15 @@ bool IsSlowRoute(const std::string& target);
 /// The role a request's credentials carry (Authorization: Bearer), nullopt if none or
 /// invalid. Used for the routes the handler does not serve itself (POST ingest, WS).
 std::optional<Principal> Authenticate(const HttpRequest& request, const HandlerContext& context);
+
+/// The status line and header block that HTTP/1.1 sends for `response` (`Server`, its
+/// headers in order, `Connection: close` unless `keep_alive`, then `Content-Length` unless
+/// it has one or its status has no body), ending in the blank line: byte for byte what
+/// Beast's serializer writes for the same message (tested), built without Beast's field
+/// container, so that the server can keep a whole serialized answer.
+std::string SerializeHead(const HttpResponse& response, bool keep_alive);
+/// HTTP's reason phrase for a status, as Beast spells it ("<unknown-status>" if none).
+std::string_view ReasonPhrase(int status);
 
 /// A JSON error response.
 HttpResponse ErrorResponse(int status, const std::string& message, const std::string& route);
