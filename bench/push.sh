@@ -11,7 +11,7 @@
 # versions. A read-only SQLite probe notes when each version becomes visible in the store,
 # which splits the latency (commit_time_s -> received) into the ingest's own commit
 # and the server's part
-# (its 25 ms poll, then the push to every subscriber).
+# (its 10 ms poll, then the push to every subscriber).
 set -euo pipefail
 build=${1:-build/release}
 S=${STRATA:-$build/apps/strata}

@@ -20,7 +20,7 @@
 //    a close frame and prints one JSON summary line on stdout (progress goes to stderr).
 // commit_time_s is stamped by the ingest before the version's products are built and its
 // transaction commits, so the latency includes that much of the commit, plus the server's
-// poll interval (25 ms) when the version comes from another process.
+// poll interval (10 ms) when the version comes from another process.
 #include <sys/resource.h>
 #include <unistd.h>
 

@@ -55,6 +55,31 @@ Result<std::shared_ptr<SharedState>> SharedState::Make(const ServerOptions& opti
   return state;
 }
 
+VersionPush::VersionPush(int64_t id, ChangedTiles changed)
+    : id_(id),
+      changed_(std::move(changed)),
+      unfiltered_(std::make_shared<const std::string>(VersionMessage(id_, changed_, nullptr))) {}
+
+std::shared_ptr<const std::string> VersionPush::MessageFor(const Subscription& s) const {
+  const bool all_layers = s.layers.empty() || (s.WantsLayer("dem") && s.WantsLayer("mesh"));
+  if (all_layers && s.min_zoom == 0 && s.max_zoom == mapping::kMaxZoom && s.west_deg <= -180 &&
+      s.east_deg >= 180 && s.south_deg <= -kMaxMercatorLat_deg &&
+      s.north_deg >= kMaxMercatorLat_deg)
+    return unfiltered_;  // the common case
+  // The filter as a key: layers, zooms and the bbox's exact bits.
+  std::string key;
+  for (const auto& l : s.layers) key += l + ',';
+  key += std::to_string(s.min_zoom) + ',' + std::to_string(s.max_zoom);
+  for (double d : {s.west_deg, s.south_deg, s.east_deg, s.north_deg}) {
+    key += ',';
+    key.append(reinterpret_cast<const char*>(&d), sizeof d);
+  }
+  std::lock_guard lock(mu_);
+  auto& m = by_filter_[key];
+  if (!m) m = std::make_shared<const std::string>(VersionMessage(id_, changed_, &s));
+  return m;
+}
+
 SharedState::~SharedState() { DrainIngest(std::chrono::milliseconds(0)); }
 
 void SharedState::Join(std::weak_ptr<Subscriber> s) {
@@ -94,11 +119,10 @@ void SharedState::PollAndBroadcast() {
     if (auto rows = service->Changes(version.id)) {
       for (const auto& r : *rows) changed[r.row.layer].push_back(r.row.id);
     }
-    auto message =
-        std::make_shared<const std::string>(VersionMessage(version.id, changed, nullptr));
+    const auto push = std::make_shared<const VersionPush>(version.id, std::move(changed));
     for (const auto& w : v) {
       if (auto s = w.lock()) {
-        s->SendVersion(version.id, changed, message);
+        s->SendVersion(push);
         metrics.IncWsMessages("version");
       }
     }

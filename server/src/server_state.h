@@ -25,15 +25,31 @@ namespace strata::server {
 
 using ChangedTiles = std::map<std::string, std::vector<mapping::TileId>>;
 
+/// A committed version on its way to the subscribers, shared by all of them: its changed
+/// tiles, the message for subscribers without a filter, and each filter's message,
+/// serialized by the first subscriber with that filter and reused by the others.
+class VersionPush {
+ public:
+  VersionPush(int64_t id, ChangedTiles changed);
+  int64_t id() const { return id_; }
+  /// The message for `s` (the unfiltered one when `s` wants everything).
+  std::shared_ptr<const std::string> MessageFor(const Subscription& s) const;
+
+ private:
+  const int64_t id_;
+  const ChangedTiles changed_;
+  const std::shared_ptr<const std::string> unfiltered_;
+  mutable std::mutex mu_;
+  mutable std::map<std::string, std::shared_ptr<const std::string>> by_filter_;
+};
+
 /// A WebSocket subscriber; every member may be called from any thread (it posts to its
 /// own strand).
 class Subscriber {
  public:
   virtual ~Subscriber() = default;
-  /// A committed version: `unfiltered` is the message serialized once for subscribers
-  /// without a filter; a filtering one serializes its own.
-  virtual void SendVersion(int64_t id, const ChangedTiles& changed,
-                           std::shared_ptr<const std::string> unfiltered) = 0;
+  /// A committed version (its message serialized once per distinct filter).
+  virtual void SendVersion(std::shared_ptr<const VersionPush> version) = 0;
   virtual void SendText(std::shared_ptr<const std::string> message) = 0;
   /// Sends a close frame.
   virtual void Close() = 0;

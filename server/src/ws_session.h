@@ -42,22 +42,10 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   void SendText(std::shared_ptr<const std::string> msg) override {
     net::post(ws_.get_executor(), [self = shared_from_this(), msg] { self->Enqueue(msg); });
   }
-  void SendVersion(int64_t id, const ChangedTiles& changed,
-                   std::shared_ptr<const std::string> unfiltered) override {
-    net::post(ws_.get_executor(), [self = shared_from_this(), id, changed, unfiltered] {
-      const Subscription& s = self->subscription_;
-      const bool all_layers = s.layers.empty() || (s.WantsLayer("dem") && s.WantsLayer("mesh"));
-      const bool everything = all_layers && s.min_zoom == 0 && s.max_zoom == mapping::kMaxZoom &&
-                              s.west_deg <= -180 && s.east_deg >= 180 &&
-                              s.south_deg <= -kMaxMercatorLat_deg &&
-                              s.north_deg >= kMaxMercatorLat_deg;
-      if (everything) {
-        self->Enqueue(unfiltered);  // the common case: the message serialized once
-      } else {
-        self->Enqueue(
-            std::make_shared<const std::string>(VersionMessage(id, changed, &self->subscription_)));
-      }
-      self->last_version_ = id;
+  void SendVersion(std::shared_ptr<const VersionPush> version) override {
+    net::post(ws_.get_executor(), [self = shared_from_this(), version = std::move(version)] {
+      self->Enqueue(version->MessageFor(self->subscription_));
+      self->last_version_ = version->id();
     });
   }
   void Close() override {

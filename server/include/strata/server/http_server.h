@@ -34,7 +34,7 @@ struct ServerOptions {
   int max_connections = 4096;
   std::chrono::milliseconds read_timeout{30'000};    ///< a request's header and body
   std::chrono::milliseconds idle_timeout{60'000};    ///< keep-alive between requests
-  std::chrono::milliseconds poll_interval{25};       ///< checks the store for new versions
+  std::chrono::milliseconds poll_interval{10};       ///< checks the store for new versions
   std::chrono::milliseconds shutdown_grace{10'000};  ///< in-flight work on SIGTERM
 };
 
