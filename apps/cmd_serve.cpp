@@ -27,11 +27,17 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--web", o->web_dir, "directory of the web app to serve at /");
   serve->add_option("--public-url", o->public_url,
                     "base of the absolute URLs in TileJSON (default: http://<Host header>)");
+  auto* cert = serve->add_option("--tls-cert", o->tls_cert_file,
+                                 "PEM certificate chain: serve HTTPS and WSS (TLS 1.2+)");
+  auto* key = serve->add_option("--tls-key", o->tls_key_file, "PEM private key of --tls-cert");
+  cert->needs(key);
+  key->needs(cert);
   serve->callback([o] {
     auto r = server::Server::Run(*o, [&](uint16_t port) {
       const auto colon = o->bind.rfind(':');
-      std::printf("strata: serving %s on http://%s:%u/ (Ctrl-C stops)\n", o->store_dir.c_str(),
-                  o->bind.substr(0, colon).c_str(), port);
+      std::printf("strata: serving %s on %s://%s:%u/ (Ctrl-C stops)\n", o->store_dir.c_str(),
+                  o->tls_cert_file.empty() ? "http" : "https", o->bind.substr(0, colon).c_str(),
+                  port);
       std::fflush(stdout);
     });
     Unwrap(std::move(r));

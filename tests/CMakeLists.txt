@@ -62,6 +62,6 @@ target_compile_definitions(client_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>
 add_dependencies(client_test strata)
 
 strata_test(server_live_test SOURCES server/server_live_test.cpp server/server_live_ws_test.cpp
-  server/server_bad_input_test.cpp server/server_bad_input_ws_test.cpp
+  server/server_bad_input_test.cpp server/server_bad_input_ws_test.cpp server/server_tls_test.cpp
   LIBS strata::server strata::mapping strata::ingest strata::sim Boost::headers Boost::system
-       Threads::Threads nlohmann_json::nlohmann_json)
+       OpenSSL::SSL Threads::Threads nlohmann_json::nlohmann_json)

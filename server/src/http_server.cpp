@@ -8,7 +8,9 @@
 #include <boost/asio/thread_pool.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <filesystem>
 #include <list>
 #include <thread>
@@ -93,28 +95,49 @@ class ResponseCache {
 };
 
 using ws_session::WsSession;
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
 
 /// One HTTP connection: reads a header, then its body (a string, or a file for an
-/// ingest), answers with HandleRequest, or hands the socket to a WebSocket session.
-class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession> {
+/// ingest), answers with HandleRequest, or hands the stream to a WebSocket session.
+/// `Stream`: beast::tcp_stream, or TlsStream (HTTPS: the TLS handshake first, a TLS
+/// shutdown last; Beast's advanced_server_flex example).
+template <class Stream>
+class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSession<Stream>> {
+  static constexpr bool kTls = std::is_same_v<Stream, TlsStream>;
+
  public:
-  HttpSession(tcp::socket&& socket, std::shared_ptr<SharedState> state, ResponseCache* cache)
+  HttpSession(tcp::socket&& socket, std::shared_ptr<SharedState> state,
+              ResponseCache* cache) requires(!kTls)
       : stream_(std::move(socket)), state_(std::move(state)), cache_(cache) {}
+  HttpSession(tcp::socket&& socket, net::ssl::context& tls, std::shared_ptr<SharedState> state,
+              ResponseCache* cache) requires kTls : stream_(std::move(socket), tls),
+                                                    state_(std::move(state)),
+                                                    cache_(cache) {}
   ~HttpSession() override {
     state_->Untrack(this);
     --state_->connections;
   }
 
   void StopIfIdle() override {
-    net::post(stream_.get_executor(), [self = shared_from_this()] {
-      if (self->idle_ && self->buffer_.size() == 0) self->stream_.cancel();
+    net::post(stream_.get_executor(), [self = this->shared_from_this()] {
+      if (self->idle_ && self->buffer_.size() == 0) beast::get_lowest_layer(self->stream_).cancel();
     });
   }
 
   void Run() {
-    state_->Track(this, weak_from_this());
-    net::dispatch(stream_.get_executor(),
-                  beast::bind_front_handler(&HttpSession::DoRead, shared_from_this()));
+    state_->Track(this, this->weak_from_this());
+    if constexpr (kTls) {
+      net::dispatch(stream_.get_executor(), [self = this->shared_from_this()] {
+        self->Lowest().expires_after(self->state_->options.read_timeout);
+        self->stream_.async_handshake(net::ssl::stream_base::server, [self](beast::error_code ec) {
+          if (ec) return;  // not TLS, or a bad handshake: closed
+          self->DoRead();
+        });
+      });
+    } else {
+      net::dispatch(stream_.get_executor(),
+                    beast::bind_front_handler(&HttpSession::DoRead, this->shared_from_this()));
+    }
   }
 
  private:
@@ -127,17 +150,18 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     // OnHeader / StartIngest.
     header_->body_limit(
         std::max<uint64_t>(state_->options.max_body_bytes, state_->options.max_ingest_bytes));
-    stream_.expires_after(first_ ? state_->options.read_timeout : state_->options.idle_timeout);
+    Lowest().expires_after(first_ ? state_->options.read_timeout : state_->options.idle_timeout);
     first_ = false;
     idle_ = true;
-    http::async_read_header(stream_, buffer_, *header_,
-                            beast::bind_front_handler(&HttpSession::OnHeader, shared_from_this()));
+    http::async_read_header(
+        stream_, buffer_, *header_,
+        beast::bind_front_handler(&HttpSession::OnHeader, this->shared_from_this()));
   }
 
   void OnHeader(beast::error_code ec, size_t) {
     idle_ = false;
     if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
-        ec == net::error::operation_aborted)
+        ec == net::error::operation_aborted || ec == net::ssl::error::stream_truncated)
       return DoClose();
     started_ = std::chrono::steady_clock::now();
     if (ec == http::error::header_limit) return SendError(431, ec.message(), false);
@@ -155,9 +179,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(413, "request body too large", false);
     body_.emplace(std::move(*header_));
     body_->body_limit(state_->options.max_body_bytes);  // a chunked body
-    stream_.expires_after(state_->options.read_timeout);
+    Lowest().expires_after(state_->options.read_timeout);
     http::async_read(stream_, buffer_, *body_,
-                     beast::bind_front_handler(&HttpSession::OnBody, shared_from_this()));
+                     beast::bind_front_handler(&HttpSession::OnBody, this->shared_from_this()));
   }
 
   void OnBody(beast::error_code ec, size_t) {
@@ -174,7 +198,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return Send(
           ErrorResponse(503, "too many diff and verify requests in progress; retry later", "busy"));
     }
-    state_->run_slow([self = shared_from_this(), req = std::move(req)] {
+    state_->run_slow([self = this->shared_from_this(), req = std::move(req)] {
       HttpResponse r = HandleRequest(req, self->state_->context);
       --self->state_->slow_requests;
       net::post(self->stream_.get_executor(),
@@ -230,11 +254,20 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       if (ingest && !Allows(who->role, Role::kIngest))
         return SendError(403, "token '" + who->name + "' has no ingest role", false);
     }
-    stream_.expires_never();
-    if (ingest)
-      return StartWsIngest(stream_.release_socket(), header_->release(), state_, proto->strata_v1);
-    std::make_shared<WsSession>(stream_.release_socket(), state_)
-        ->Run(header_->release(), proto->strata_v1);
+    Lowest().expires_never();
+    if constexpr (kTls) {
+      if (ingest)
+        return StartWsIngest(std::move(stream_), header_->release(), state_, proto->strata_v1);
+      std::make_shared<WsSession<TlsStream>>(std::move(stream_), state_)
+          ->Run(header_->release(), proto->strata_v1);
+    } else {
+      if (ingest)
+        return StartWsIngest(beast::tcp_stream(stream_.release_socket()), header_->release(),
+                             state_, proto->strata_v1);
+      std::make_shared<WsSession<beast::tcp_stream>>(beast::tcp_stream(stream_.release_socket()),
+                                                     state_)
+          ->Run(header_->release(), proto->strata_v1);
+    }
   }
 
   void StartIngest(const HttpRequest& req) {
@@ -257,12 +290,12 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     beast::error_code ec;
     file_->get().body().open(path_.c_str(), beast::file_mode::write, ec);
     if (ec) return SendError(500, "cannot stage the upload: " + ec.message(), false);
-    stream_.expires_after(state_->options.read_timeout);
+    Lowest().expires_after(state_->options.read_timeout);
     if (beast::iequals(req.Header("expect"), "100-continue")) {
       // curl and other uploaders wait for this before sending a large body.
       static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
       net::async_write(stream_, net::buffer(kContinue),
-                       [self = shared_from_this()](beast::error_code ec, size_t) {
+                       [self = this->shared_from_this()](beast::error_code ec, size_t) {
                          if (ec) return self->DoClose();
                          self->ReadIngestBody();
                        });
@@ -272,8 +305,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   }
 
   void ReadIngestBody() {
-    http::async_read(stream_, buffer_, *file_,
-                     beast::bind_front_handler(&HttpSession::OnIngestBody, shared_from_this()));
+    http::async_read(
+        stream_, buffer_, *file_,
+        beast::bind_front_handler(&HttpSession::OnIngestBody, this->shared_from_this()));
   }
 
   void OnIngestBody(beast::error_code ec, size_t) {
@@ -291,7 +325,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       std::filesystem::remove(path_);
       return DoClose();
     }
-    state_->SubmitIngest(path_, [self = shared_from_this()](HttpResponse r) {
+    state_->SubmitIngest(path_, [self = this->shared_from_this()](HttpResponse r) {
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });
@@ -321,12 +355,29 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     const double s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     state_->metrics.RecordRequest(route, status, s, body_bytes_ ? body_bytes_->size() : 0);
-    const std::array<net::const_buffer, 2> buffers{
-        net::buffer(head_), body_bytes_ ? net::buffer(*body_bytes_) : net::const_buffer()};
-    stream_.expires_after(state_->options.read_timeout);
-    net::async_write(
-        stream_, buffers,
-        beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), keep_alive));
+    Lowest().expires_after(state_->options.read_timeout);
+    const net::const_buffer head_buffer = net::buffer(head_);
+    const net::const_buffer body_buffer =
+        body_bytes_ ? net::buffer(*body_bytes_) : net::const_buffer();
+    auto done =
+        beast::bind_front_handler(&HttpSession::OnWrite, this->shared_from_this(), keep_alive);
+    if constexpr (kTls) {
+      // Not a std::array: asio's write of one keeps the consumed head as an empty first
+      // buffer, and Beast 1.74's flat_stream (under ssl_stream) then writes 0 bytes, which
+      // ends the write after the head. And the body split so that the head and the body's
+      // start fill the first 16 kB TLS record together (flat_stream flattens only whole
+      // buffers): a head in a record of its own waits for the client's delayed ACK.
+      constexpr size_t kRecord = 16 * 1024;
+      const size_t first = std::min(
+          body_buffer.size(), head_buffer.size() < kRecord ? kRecord - head_buffer.size() : 0);
+      net::async_write(stream_,
+                       beast::buffers_cat(head_buffer, net::buffer(body_buffer.data(), first),
+                                          body_buffer + first),
+                       std::move(done));
+    } else {
+      net::async_write(stream_, std::array<net::const_buffer, 2>{head_buffer, body_buffer},
+                       std::move(done));
+    }
   }
 
   void OnWrite(bool keep_alive, beast::error_code ec, size_t) {
@@ -336,11 +387,19 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   }
 
   void DoClose() {
-    beast::error_code ec;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    if constexpr (kTls) {
+      // close_notify, then the socket goes with the session.
+      Lowest().expires_after(std::chrono::seconds(5));
+      stream_.async_shutdown([self = this->shared_from_this()](beast::error_code) {});
+    } else {
+      beast::error_code ec;
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    }
   }
 
-  beast::tcp_stream stream_;
+  beast::tcp_stream& Lowest() { return beast::get_lowest_layer(stream_); }
+
+  Stream stream_;
   std::shared_ptr<SharedState> state_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::empty_body>> header_;
@@ -371,6 +430,7 @@ struct Server::Impl {
   std::vector<std::unique_ptr<Loop>> loops;
   size_t next_loop = 0;
   std::shared_ptr<SharedState> state;
+  std::unique_ptr<net::ssl::context> tls;  ///< null: plain HTTP
   std::unique_ptr<tcp::acceptor> acceptor;
   std::unique_ptr<net::steady_timer> poll_timer, accept_retry;
   std::vector<std::thread> threads;
@@ -410,8 +470,15 @@ struct Server::Impl {
         beast::error_code ignored;
         s.close(ignored);  // over the limit: refused at once
       } else {
+        // Answers are whole writes: nothing to gain from Nagle's delay, and a small write
+        // (a 304, a TLS record) would wait for the client's delayed ACK.
+        beast::error_code ignored;
+        s.set_option(tcp::no_delay(true), ignored);
         ++state->connections;
-        std::make_shared<HttpSession>(std::move(s), state, &loop.cache)->Run();
+        if (tls)
+          std::make_shared<HttpSession<TlsStream>>(std::move(s), *tls, state, &loop.cache)->Run();
+        else
+          std::make_shared<HttpSession<beast::tcp_stream>>(std::move(s), state, &loop.cache)->Run();
       }
       Accept();
     });
@@ -441,6 +508,23 @@ Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   impl->state->run_slow = [raw = impl.get()](std::function<void()> job) {
     net::post(raw->slow_pool, std::move(job));
   };
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty())
+    return MakeError(ErrorCode::kInvalidArgument, "TLS needs both --tls-cert and --tls-key");
+  if (!options.tls_cert_file.empty()) {
+    impl->tls = std::make_unique<net::ssl::context>(net::ssl::context::tls_server);
+    impl->tls->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 |
+                           net::ssl::context::no_sslv3 | net::ssl::context::no_tlsv1 |
+                           net::ssl::context::no_tlsv1_1 | net::ssl::context::single_dh_use);
+    beast::error_code tec;
+    impl->tls->use_certificate_chain_file(options.tls_cert_file, tec);
+    if (tec)
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "--tls-cert " + options.tls_cert_file + ": " + tec.message());
+    impl->tls->use_private_key_file(options.tls_key_file, net::ssl::context::pem, tec);
+    if (tec)
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "--tls-key " + options.tls_key_file + ": " + tec.message());
+  }
   const auto colon = options.bind.rfind(':');
   if (colon == std::string::npos)
     return MakeError(ErrorCode::kInvalidArgument, "--bind must be host:port, not " + options.bind);

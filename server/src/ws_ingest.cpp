@@ -2,7 +2,9 @@
 
 #include <boost/asio/post.hpp>
 #include <boost/beast/core.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -19,10 +21,12 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 namespace net = boost::asio;
 
-class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
+/// `Next`: beast::tcp_stream, or an ssl_stream over one.
+template <class Next>
+class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next>> {
  public:
-  WsIngestSession(net::ip::tcp::socket&& socket, std::shared_ptr<SharedState> state)
-      : ws_(std::move(socket)),
+  WsIngestSession(Next&& next, std::shared_ptr<SharedState> state)
+      : ws_(std::move(next)),
         state_(std::move(state)),
         frame_({state_->service->site().origin_lat_deg, state_->service->site().origin_lon_deg,
                 state_->service->site().origin_h_m}) {
@@ -32,15 +36,16 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
 
   void Run(http::request<http::empty_body> req, bool offered_protocol) {
     ConfigureServerWs(ws_, state_->options.max_ws_ingest_frame_bytes, offered_protocol);
-    ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
+    ws_.async_accept(req, [self = this->shared_from_this()](beast::error_code ec) {
       if (!ec) self->DoRead();
     });
   }
 
  private:
   void DoRead() {
-    ws_.async_read(buffer_,
-                   [self = shared_from_this()](beast::error_code ec, size_t) { self->OnRead(ec); });
+    ws_.async_read(buffer_, [self = this->shared_from_this()](beast::error_code ec, size_t) {
+      self->OnRead(ec);
+    });
   }
 
   void OnRead(beast::error_code ec) {
@@ -111,7 +116,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
   void WriteNext() {
     ws_.text(true);
     ws_.async_write(net::buffer(replies_.front()),
-                    [self = shared_from_this()](beast::error_code ec, size_t) {
+                    [self = this->shared_from_this()](beast::error_code ec, size_t) {
                       self->replies_.pop_front();
                       if (!ec && !self->replies_.empty()) self->WriteNext();
                       if (!ec && self->replies_.empty() && self->closing_) self->Close();
@@ -119,7 +124,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
   }
   void Close() {
     ws_.async_close(websocket::close_code::normal,
-                    [self = shared_from_this()](beast::error_code) {});
+                    [self = this->shared_from_this()](beast::error_code) {});
   }
 
   /// The staged log into the pipeline; with `answer`, the result goes back before the close.
@@ -134,7 +139,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
       return;
     }
     out_.close();
-    state_->SubmitIngest(path_, [self = shared_from_this(), answer](HttpResponse r) {
+    state_->SubmitIngest(path_, [self = this->shared_from_this(), answer](HttpResponse r) {
       if (!answer) return;
       net::post(self->ws_.get_executor(), [self, r = std::move(r)] {
         nlohmann::json j = nlohmann::json::parse(r.body ? *r.body : "{}", nullptr, false);
@@ -151,7 +156,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
     });
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Next> ws_;
   std::shared_ptr<SharedState> state_;
   mapping::SiteFrame frame_;
   beast::flat_buffer buffer_;
@@ -164,9 +169,17 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession> {
 
 }  // namespace
 
-void StartWsIngest(net::ip::tcp::socket&& socket, http::request<http::empty_body> request,
+void StartWsIngest(beast::tcp_stream&& stream, http::request<http::empty_body> request,
                    std::shared_ptr<SharedState> state, bool offered_protocol) {
-  std::make_shared<WsIngestSession>(std::move(socket), std::move(state))
+  std::make_shared<WsIngestSession<beast::tcp_stream>>(std::move(stream), std::move(state))
+      ->Run(std::move(request), offered_protocol);
+}
+
+void StartWsIngest(beast::ssl_stream<beast::tcp_stream>&& stream,
+                   http::request<http::empty_body> request, std::shared_ptr<SharedState> state,
+                   bool offered_protocol) {
+  std::make_shared<WsIngestSession<beast::ssl_stream<beast::tcp_stream>>>(std::move(stream),
+                                                                          std::move(state))
       ->Run(std::move(request), offered_protocol);
 }
 

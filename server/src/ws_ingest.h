@@ -10,15 +10,20 @@
 /// {"type":"ingested","versions":[...]} (or {"type":"error",...}) before the close.
 #pragma once
 
-#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl/ssl_stream.hpp>
 #include <memory>
 
 #include "server_state.h"
 
 namespace strata::server {
 
-void StartWsIngest(boost::asio::ip::tcp::socket&& socket,
+/// Over plain TCP, and over TLS.
+void StartWsIngest(boost::beast::tcp_stream&& stream,
+                   boost::beast::http::request<boost::beast::http::empty_body> request,
+                   std::shared_ptr<SharedState> state, bool offered_protocol);
+void StartWsIngest(boost::beast::ssl_stream<boost::beast::tcp_stream>&& stream,
                    boost::beast::http::request<boost::beast::http::empty_body> request,
                    std::shared_ptr<SharedState> state, bool offered_protocol);
 

@@ -6,7 +6,9 @@
 
 #include <boost/asio/post.hpp>
 #include <boost/beast/core.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <deque>
 #include <memory>
 #include <string>
@@ -23,11 +25,12 @@ namespace net = boost::asio;
 using tcp = net::ip::tcp;
 
 /// One WebSocket subscriber of /ws: reads subscribe/ping messages, writes from a bounded
-/// queue filled only on its strand.
-class WsSession : public Subscriber, public std::enable_shared_from_this<WsSession> {
+/// queue filled only on its strand. `Next`: beast::tcp_stream, or an ssl_stream over one.
+template <class Next>
+class WsSession : public Subscriber, public std::enable_shared_from_this<WsSession<Next>> {
  public:
-  WsSession(tcp::socket&& socket, std::shared_ptr<SharedState> state)
-      : ws_(std::move(socket)), state_(std::move(state)) {
+  WsSession(Next&& next, std::shared_ptr<SharedState> state)
+      : ws_(std::move(next)), state_(std::move(state)) {
     ++state_->connections;  // a WebSocket counts against max_connections too
   }
   ~WsSession() override { --state_->connections; }
@@ -35,21 +38,22 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   template <class Body>
   void Run(http::request<Body> req, bool offered_protocol) {
     ConfigureServerWs(ws_, state_->options.max_ws_message_bytes, offered_protocol);
-    ws_.async_accept(req, beast::bind_front_handler(&WsSession::OnAccept, shared_from_this()));
+    ws_.async_accept(req,
+                     beast::bind_front_handler(&WsSession::OnAccept, this->shared_from_this()));
   }
 
   /// From any thread: queues `msg` on the strand.
   void SendText(std::shared_ptr<const std::string> msg) override {
-    net::post(ws_.get_executor(), [self = shared_from_this(), msg] { self->Enqueue(msg); });
+    net::post(ws_.get_executor(), [self = this->shared_from_this(), msg] { self->Enqueue(msg); });
   }
   void SendVersion(std::shared_ptr<const VersionPush> version) override {
-    net::post(ws_.get_executor(), [self = shared_from_this(), version = std::move(version)] {
+    net::post(ws_.get_executor(), [self = this->shared_from_this(), version = std::move(version)] {
       self->Enqueue(version->MessageFor(self->subscription_));
       self->last_version_ = version->id();
     });
   }
   void Close() override {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
+    net::post(ws_.get_executor(), [self = this->shared_from_this()] {
       if (!self->ws_.is_open()) return;
       self->closing_ = true;
       self->ws_.async_close(websocket::close_code::going_away, [self](beast::error_code) {});
@@ -59,12 +63,13 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
  private:
   void OnAccept(beast::error_code ec) {
     if (ec) return;
-    state_->Join(weak_from_this());
+    state_->Join(this->weak_from_this());
     joined_ = true;
     DoRead();
   }
   void DoRead() {
-    ws_.async_read(buffer_, beast::bind_front_handler(&WsSession::OnRead, shared_from_this()));
+    ws_.async_read(buffer_,
+                   beast::bind_front_handler(&WsSession::OnRead, this->shared_from_this()));
   }
   void OnRead(beast::error_code ec, size_t) {
     if (ec) {
@@ -104,7 +109,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
     writing_ = true;
     ws_.text(true);
     ws_.async_write(net::buffer(*queue_.front()),
-                    beast::bind_front_handler(&WsSession::OnWrite, shared_from_this()));
+                    beast::bind_front_handler(&WsSession::OnWrite, this->shared_from_this()));
   }
   void OnWrite(beast::error_code ec, size_t) {
     writing_ = false;
@@ -120,7 +125,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
     joined_ = false;
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Next> ws_;
   std::shared_ptr<SharedState> state_;
   beast::flat_buffer buffer_;
   std::deque<std::shared_ptr<const std::string>> queue_;

@@ -24,6 +24,9 @@ struct ServerOptions {
   std::string auth_file;   ///< tokens.json (auth.h); "" = reads open, ingest refused
   std::string web_dir;     ///< static web app; "" = none
   std::string public_url;  ///< base of absolute URLs in TileJSON; "" = from Host
+  /// TLS (HTTPS and WSS on the bound port, TLS 1.2 or later): a PEM certificate chain and
+  /// its PEM private key, both or neither. "" = plain HTTP.
+  std::string tls_cert_file, tls_key_file;
   // Limits (SECURITY.md lists them with their defaults).
   size_t max_header_bytes = 16 * 1024;
   size_t max_body_bytes = 64 * 1024;              ///< any request but an ingest
