@@ -97,6 +97,7 @@ bool TsdfConfig::IsValid(std::string* why) const {
   if (!(w_max > 0)) return fail("w_max must be positive");
   if (!(carve_band_m >= 0)) return fail("carve_band_m must be >= 0");
   if (!(carve_erosion >= 0)) return fail("carve_erosion must be >= 0");
+  if (!(carve_inside_m > 0)) return fail("carve_inside_m must be > 0");
   return true;
 }
 
@@ -305,6 +306,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
 
   const float w_max = config_.w_max, erosion = config_.carve_erosion, keep = config_.carve_keep;
   const float ftrunc = static_cast<float>(trunc);
+  const double carve_inside = config_.carve_inside_m;
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
@@ -335,7 +337,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               },
               0.5 / Leaf::DIM);
         }
-        const auto march = [&](const Eigen::Vector3d& u, double s0, float w) {
+        const auto march = [&](const Eigen::Vector3d& u, double s0, float w, bool measured) {
           // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
           const double c0 = ray.range + ray.o.dot(u);
           const Eigen::Vector3d uv = vs * u;
@@ -349,9 +351,15 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             const bool on = leaf->isValueOn(off);
             const float D = leaf->getValue(off), W = on ? wleaf->getValue(off) : 0.0f;
             if (sdf <= trunc) {
+              float W_old = W;
+              if (measured && W > 0 && D < 0 && sdf > carve_inside) {
+                // Held solid, measured well in front of the surface: erode, then average.
+                W_old = std::max(0.0f, W * keep - erosion * w);
+                ++n_carved;
+              }
               // Weighted running average, weight capped (Curless & Levoy 1996).
-              const float d = static_cast<float>(sdf), w_new = W + w;
-              leaf->setValueOn(off, W > 0 ? (W * D + w * d) / w_new : d);
+              const float d = static_cast<float>(sdf), w_new = W_old + w;
+              leaf->setValueOn(off, W_old > 0 ? (W_old * D + w * d) / w_new : d);
               wleaf->setValueOn(off, std::min(w_new, w_max));
               ++n_surface;
             } else if (on && W > 0 && D <= 0) {
@@ -374,10 +382,10 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             return true;
           });
         };
-        march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w);
+        march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w, true);
         ++n_rays;
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float w) {
-          march(d, ray.s_surface, w);
+          march(d, ray.s_surface, w, false);
           ++n_rays;
         });
       }

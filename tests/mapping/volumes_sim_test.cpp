@@ -77,11 +77,11 @@ TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
       "dig cells observed before %d, after %d; mean error before %.3f m, after %.3f m, on the new "
       "floor %.3f m\n",
       dig_a, dig_b, ea / dig_a, eb / dig_b, eb_floor / nf);
-  // The target is 3 %; we measure -3.7 % (cut) and -4.1 % (net): the new floor is
-  // right to 2 mm, the trench walls come out 6 cm high on average (BENCHMARKS.md). The
-  // test guards against regressions at 5 %.
-  EXPECT_NEAR(r.cut_m3, sum->removed_volume_m3, 0.05 * sum->removed_volume_m3);
-  EXPECT_NEAR(-r.net_m3, sum->removed_volume_m3, 0.05 * sum->removed_volume_m3);
+  // The target: within 3 %. Measured -1.3 % (cut) and -1.8 % (net) since solid
+  // voxels measured well in front of a new surface are eroded inside the truncation band
+  // too (before: -3.7 % / -4.1 %, the trench walls 6 cm high; BENCHMARKS.md).
+  EXPECT_NEAR(r.cut_m3, sum->removed_volume_m3, 0.03 * sum->removed_volume_m3);
+  EXPECT_NEAR(-r.net_m3, sum->removed_volume_m3, 0.03 * sum->removed_volume_m3);
   EXPECT_LT(r.fill_m3, 0.02 * sum->removed_volume_m3);  // nothing was added
   fs::remove_all(dir);
 }

@@ -9,7 +9,8 @@
 /// Change over time (the mine is dug): a ray that passes through voxels the map holds as
 /// solid (D <= 0) in a band ahead of its own surface is free-space evidence against
 /// them: their weight is eroded by carve_erosion * w per ray, and they drop out when it
-/// reaches zero. The band is carve_band_m (a few truncation widths), not the whole water
+/// reaches zero (inside the truncation band as well, past carve_inside_m). The band is
+/// carve_band_m (a few truncation widths), not the whole water
 /// column, so that the cost stays bounded and distant surfaces are not eroded by grazing
 /// rays. Voxels of low weight are filtered by the products.
 ///
@@ -41,6 +42,12 @@ struct TsdfConfig {
   /// Fraction of a solid voxel's weight a free-space ray leaves (before the erosion
   /// above): a surface surveyed many times must still give way to one survey after a dig.
   float carve_keep = 0.25f;
+  /// Inside the truncation band too, a voxel held solid that a ray's own measurement puts
+  /// at least this far in front of its surface (well beyond the sounding noise) is eroded
+  /// as above before the average: where a dig is shallower than the band (the top of a
+  /// trench's walls) the old floor would otherwise outweigh the new surface. Beam
+  /// sub-rays, whose distances across a sloping footprint are not measured, do not.
+  double carve_inside_m = 0.20;
   /// @return false with a reason if a field is out of range.
   bool IsValid(std::string* why) const;
 };
