@@ -3,6 +3,9 @@ add_executable(log_bench log_bench.cpp)
 target_link_libraries(log_bench PRIVATE strata::log benchmark::benchmark strata_warnings)
 add_executable(tsdf_bench tsdf_bench.cpp)
 target_link_libraries(tsdf_bench PRIVATE strata::mapping strata::ingest strata::sim strata_warnings)
+# Issue 6's product costs on an ingested store: products_bench STORE LOG POSES.tum.
+add_executable(products_bench products_bench.cpp)
+target_link_libraries(products_bench PRIVATE strata::mapping strata::ingest strata_warnings)
 add_executable(store_bench store_bench.cpp)
 target_link_libraries(store_bench PRIVATE strata::mapping strata_warnings)
 # WebSocket push latency and memory per subscriber of a running `strata serve` (bench/push.sh).
