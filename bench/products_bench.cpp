@@ -113,7 +113,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   const size_t mid = scans.size() / 2;
+  // The latest volume reconstructed into `v`, then scans [first, last) integrated: their
+  // changes.
   const auto changes_of = [&](size_t first, size_t last, mapping::TsdfVolume& v) {
+    Check(store->Reconstruct(latest, v), "reconstruct");
     std::vector<mapping::ScanView> views;
     for (size_t i = first; i < last; ++i)
       views.push_back({scans[i].origin_map, &scans[i].points_map, 1.0f, 0.0});  // ray model
@@ -126,7 +129,6 @@ int main(int argc, char** argv) {
   const mapping::ProductConfig with_mesh;
   {
     mapping::TsdfVolume v(site.tsdf);
-    Check(store->Reconstruct(latest, v), "reconstruct");
     const mapping::ChangeSet one = changes_of(mid, mid + 1, v);
     std::vector<mapping::TileRow> rows;
     const double t_dem = Best(3, [&] {
@@ -147,7 +149,6 @@ int main(int argc, char** argv) {
     size_t last = mid;
     while (last < scans.size() && scans[last].t_s < scans[mid].t_s + 10.0) ++last;
     mapping::TsdfVolume v(site.tsdf);
-    Check(store->Reconstruct(latest, v), "reconstruct");
     const mapping::ChangeSet ten = changes_of(mid, last, v);
     std::vector<mapping::TileRow> rows;
     const double t = Best(3, [&] {

@@ -163,7 +163,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   /// A cached answer for a bodyless tile GET, written at once; false (and the key noted
   /// for Send to fill) if there is none.
   bool TryCached(const http::request_header<>& h) {
-    cache_key_.clear();
+    fill_cache_ = false;
     const std::string_view target(h.target().data(), h.target().size());
     if (!cache_ || h.method() != http::verb::get || !keep_alive_ ||
         !(target.starts_with("/tiles/dem/") || target.starts_with("/tiles/mesh/")) ||
@@ -179,7 +179,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     key_ += std::to_string(latest_);
     const ResponseCache::Entry* hit = cache_->Find(key_);
     if (!hit) {
-      cache_key_ = key_;
+      fill_cache_ = true;  // Send keeps the answer under key_
       return false;
     }
     header_.reset();
@@ -292,17 +292,18 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
 
   void Send(HttpResponse r) {
     const bool keep_alive = keep_alive_ && !state_->stopping;
-    std::string head = SerializeHead(r, keep_alive);
-    if (!cache_key_.empty() && r.status == 200 && keep_alive && r.body &&
+    auto head = std::make_shared<const std::string>(SerializeHead(r, keep_alive));
+    if (fill_cache_ && r.status == 200 && keep_alive && r.body &&
         state_->service->latest() == latest_)
-      cache_->Put(cache_key_, {head, r.body, r.route});
-    cache_key_.clear();
+      cache_->Put(key_, {head, r.body, r.route});
+    fill_cache_ = false;
     WriteResponse(std::move(head), r.body, keep_alive, r.route, r.status);
   }
 
   /// Writes a serialized head and the body's shared bytes (kept alive by body_bytes_
   /// until the write completes; never copied).
-  void WriteResponse(std::string head, std::shared_ptr<const std::string> body, bool keep_alive,
+  void WriteResponse(std::shared_ptr<const std::string> head,
+                     std::shared_ptr<const std::string> body, bool keep_alive,
                      const std::string& route, int status) {
     head_ = std::move(head);
     body_bytes_ = std::move(body);
@@ -310,7 +311,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     state_->metrics.RecordRequest(route, status, s, body_bytes_ ? body_bytes_->size() : 0);
     Lowest().expires_after(state_->options.read_timeout);
-    const net::const_buffer head_buffer = net::buffer(head_);
+    const net::const_buffer head_buffer = net::buffer(*head_);
     const net::const_buffer body_buffer =
         body_bytes_ ? net::buffer(*body_bytes_) : net::const_buffer();
     auto done =
@@ -359,8 +360,10 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::optional<http::request_parser<http::file_body>> file_;
-  ResponseCache* cache_;  ///< this event loop's; null: none
-  std::string key_, cache_key_, head_;
+  ResponseCache* cache_;                     ///< this event loop's; null: none
+  std::string key_;                          ///< the cache key of the request being answered
+  bool fill_cache_ = false;                  ///< Send keeps its answer under key_
+  std::shared_ptr<const std::string> head_;  ///< shared with the cache; kept until written
   int64_t latest_ = 0;
   std::shared_ptr<const std::string> body_bytes_;
   std::string path_;

@@ -18,7 +18,7 @@ namespace strata::server {
 class ResponseCache {
  public:
   struct Entry {
-    std::string head;
+    std::shared_ptr<const std::string> head;
     std::shared_ptr<const std::string> body;
     std::string route;
   };
@@ -47,7 +47,7 @@ class ResponseCache {
   static size_t Cost(const std::string& key, const Entry& e) {
     // The body's bytes are shared with the tile service's cache; counted anyway, so that
     // the bound holds when that one evicts them.
-    return key.size() * 2 + e.head.size() + (e.body ? e.body->size() : 0) + 128;
+    return key.size() * 2 + (e.head ? e.head->size() : 0) + (e.body ? e.body->size() : 0) + 128;
   }
   const size_t max_bytes_;
   size_t bytes_ = 0;
