@@ -1,5 +1,6 @@
 // Product costs of issue 6's targets, on a store `strata ingest` built:
-//   products_bench STORE LOG POSES.tum
+//   products_bench STORE LOG POSES.tum [PARTS]
+// PARTS: which of the parts below to run, e.g. "23" (default "1234"; 4 needs 1).
 // 1. The full pyramid (DEM + mesh) of the store's latest version: UpdateProducts with
 //    every leaf changed, against an empty store of the same site (what a first version
 //    pays).
@@ -69,10 +70,12 @@ RowCount Count(const std::vector<mapping::TileRow>& rows) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc != 4) {
-    std::fprintf(stderr, "usage: products_bench STORE LOG POSES.tum\n");
+  if (argc != 4 && argc != 5) {
+    std::fprintf(stderr, "usage: products_bench STORE LOG POSES.tum [PARTS]\n");
     return 2;
   }
+  const std::string parts = argc == 5 ? argv[4] : "1234";
+  const auto part = [&](char p) { return parts.find(p) != std::string::npos; };
   auto store = Check(mapping::OpenSqliteStore(argv[1], mapping::OpenMode::kRead), "store");
   const mapping::SiteSettings site = store->site();
   const mapping::SiteFrame frame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m});
@@ -94,13 +97,17 @@ int main(int argc, char** argv) {
     all.bbox.expand(it->getNodeBoundingBox());
   }
   std::vector<mapping::TileRow> full;
-  const double t_full = Best(
-      3, [&] { full = Check(mapping::UpdateProducts(base, all, frame, *empty), "full pyramid"); });
-  const RowCount fc = Count(full);
-  std::printf(
-      "1. full pyramid (DEM + mesh): %.2f s; %zu DEM rows (%.1f MB), %zu mesh rows (%.1f MB), "
-      "zooms %d-%d (target: under 30 s)\n",
-      t_full, fc.dem, fc.dem_bytes / 1e6, fc.mesh, fc.mesh_bytes / 1e6, fc.min_z, fc.max_z);
+  RowCount fc;
+  if (part('1')) {
+    const double t_full = Best(3, [&] {
+      full = Check(mapping::UpdateProducts(base, all, frame, *empty), "full pyramid");
+    });
+    fc = Count(full);
+    std::printf(
+        "1. full pyramid (DEM + mesh): %.2f s; %zu DEM rows (%.1f MB), %zu mesh rows (%.1f MB), "
+        "zooms %d-%d (target: under 30 s)\n",
+        t_full, fc.dem, fc.dem_bytes / 1e6, fc.mesh, fc.mesh_bytes / 1e6, fc.min_z, fc.max_z);
+  }
 
   // 2 and 3. Pings of the log around its middle, integrated into copies of the volume.
   const auto poses = Check(ingest::PoseTrajectory::ReadTum(argv[3]), "poses");
@@ -127,7 +134,7 @@ int main(int argc, char** argv) {
   mapping::ProductConfig dem_only;
   dem_only.mesh_levels = 0;
   const mapping::ProductConfig with_mesh;
-  {
+  if (part('2')) {
     mapping::TsdfVolume v(site.tsdf);
     const mapping::ChangeSet one = changes_of(mid, mid + 1, v);
     std::vector<mapping::TileRow> rows;
@@ -145,7 +152,7 @@ int main(int argc, char** argv) {
         scans[mid].points_map.size(), one.leaves.size(), t_dem * 1e3, c1.dem, c1.min_z, c1.max_z,
         t_both * 1e3, c2.dem, c2.mesh);
   }
-  {
+  if (part('3')) {
     size_t last = mid;
     while (last < scans.size() && scans[last].t_s < scans[mid].t_s + 10.0) ++last;
     mapping::TsdfVolume v(site.tsdf);
@@ -162,20 +169,22 @@ int main(int argc, char** argv) {
   }
 
   // 4. Mesh sizes at the native zoom.
-  size_t glb = 0, raw = 0, tiles = 0, triangles = 0;
-  for (const auto& r : full) {
-    if (r.layer != "mesh" || r.id.z != fc.max_z || r.data.empty()) continue;
-    const auto m =
-        Check(mapping::ExtractMeshTile(base, frame, r.id, fc.max_z, with_mesh.mesh), "mesh tile");
-    raw += m.positions.size() * 12 + m.normals.size() * 12 + m.indices.size() * 4;
-    glb += r.data.size();
-    triangles += m.triangles();
-    ++tiles;
+  if (part('4') && part('1')) {
+    size_t glb = 0, raw = 0, tiles = 0, triangles = 0;
+    for (const auto& r : full) {
+      if (r.layer != "mesh" || r.id.z != fc.max_z || r.data.empty()) continue;
+      const auto m =
+          Check(mapping::ExtractMeshTile(base, frame, r.id, fc.max_z, with_mesh.mesh), "mesh tile");
+      raw += m.positions.size() * 12 + m.normals.size() * 12 + m.indices.size() * 4;
+      glb += r.data.size();
+      triangles += m.triangles();
+      ++tiles;
+    }
+    std::printf(
+        "4. mesh tiles at zoom %d: %zu tiles, %zu triangles; GLB %.2f MB against %.2f MB "
+        "uncompressed: %.1fx smaller (target: at least 5x)\n",
+        fc.max_z, tiles, triangles, glb / 1e6, raw / 1e6, glb ? double(raw) / glb : 0.0);
   }
-  std::printf(
-      "4. mesh tiles at zoom %d: %zu tiles, %zu triangles; GLB %.2f MB against %.2f MB "
-      "uncompressed: %.1fx smaller (target: at least 5x)\n",
-      fc.max_z, tiles, triangles, glb / 1e6, raw / 1e6, glb ? double(raw) / glb : 0.0);
   empty.reset();
   fs::remove_all(tmp);
   return 0;

@@ -1,8 +1,13 @@
-// The store's row format of a DEM tile (dem_tile.h PackDemTile).
+// The store's row formats of a DEM tile (dem_tile.h PackDemTile): SDT2, quantized and
+// predicted, which every tile the pipeline makes fits; SDT1, the three grids as float32
+// byte planes deflated, for any other tile (and read from stores written before SDT2).
 #include <zlib.h>
 
 #include <bit>
+#include <cmath>
 #include <cstring>
+#include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include "strata/mapping/dem_tile.h"
@@ -10,19 +15,37 @@
 namespace strata::mapping {
 namespace {
 
-static_assert(std::endian::native == std::endian::little, "the row format is little-endian");
+static_assert(std::endian::native == std::endian::little, "the row formats are little-endian");
 
-constexpr char kMagic[4] = {'S', 'D', 'T', '1'};
+constexpr char kMagic1[4] = {'S', 'D', 'T', '1'};
+constexpr char kMagic2[4] = {'S', 'D', 'T', '2'};
 constexpr int kMaxSize = 4096;
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-}  // namespace
+/// Steps per unit of the three grids in SDT2 (z_m, count, sigma_m): 1 mm, 1/256, 0.01 mm.
+constexpr double kSteps[3] = {1000.0, 256.0, 100000.0};
+/// Quantized values beyond this are not SDT2 (a float's integer part is exact below 2^24;
+/// past that, the tile is kept as floats).
+constexpr double kMaxSteps = 1e15;
 
-std::string PackDemTile(const DemTile& t) {
+void CheckGrids(const DemTile& t, const char* what) {
   const size_t cells = static_cast<size_t>(t.size) * t.size;
   if (t.size <= 0 || t.size > kMaxSize || t.z_m.size() != cells || t.count.size() != cells ||
       t.sigma_m.size() != cells)
-    throw std::invalid_argument("PackDemTile: tile " + t.id.ToString() +
+    throw std::invalid_argument(std::string(what) + ": tile " + t.id.ToString() +
                                 " grids are not size x size");
+}
+
+std::string Header(const char magic[4], int size) {
+  std::string out(8, '\0');
+  std::memcpy(out.data(), magic, 4);
+  const uint32_t s = static_cast<uint32_t>(size);
+  std::memcpy(out.data() + 4, &s, 4);
+  return out;
+}
+
+std::string PackV1(const DemTile& t) {
+  const size_t cells = static_cast<size_t>(t.size) * t.size;
   // Byte planes: plane b of grid g holds byte b of every value.
   std::string raw(3 * cells * 4, '\0');
   const std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
@@ -33,24 +56,16 @@ std::string PackDemTile(const DemTile& t) {
       for (int b = 0; b < 4; ++b) dst[b * cells + i] = static_cast<char>(src[4 * i + b]);
   }
   uLongf n = compressBound(raw.size());
-  std::string out(8 + n, '\0');
-  std::memcpy(out.data(), kMagic, 4);
-  const uint32_t size = static_cast<uint32_t>(t.size);
-  std::memcpy(out.data() + 4, &size, 4);
+  std::string out = Header(kMagic1, t.size);
+  out.resize(8 + n);
   compress2(reinterpret_cast<Bytef*>(out.data() + 8), &n,
             reinterpret_cast<const Bytef*>(raw.data()), raw.size(), 6);
   out.resize(8 + n);
   return out;
 }
 
-Result<DemTile> UnpackDemTile(const TileId& id, const std::string& bytes) {
-  const std::string where = "DEM tile " + id.ToString() + ": ";
-  if (bytes.size() < 8 || std::memcmp(bytes.data(), kMagic, 4) != 0)
-    return MakeError(ErrorCode::kCorrupt, where + "not a packed DEM tile");
-  uint32_t size = 0;
-  std::memcpy(&size, bytes.data() + 4, 4);
-  if (size == 0 || size > kMaxSize)
-    return MakeError(ErrorCode::kCorrupt, where + "size " + std::to_string(size));
+Result<DemTile> UnpackV1(const TileId& id, const std::string& bytes, const std::string& where,
+                         uint32_t size) {
   const size_t cells = size_t{size} * size;
   std::string raw(3 * cells * 4, '\0');
   uLongf n = raw.size();
@@ -70,6 +85,135 @@ Result<DemTile> UnpackDemTile(const TileId& id, const std::string& bytes) {
       for (int b = 0; b < 4; ++b) dst[4 * i + b] = static_cast<uint8_t>(src[b * cells + i]);
   }
   return t;
+}
+
+/// The value predicted for cell i of an n-wide grid from the cells before it (the
+/// planar predictor left + up - up-left where all three are observed, else the left or
+/// the upper one, else the previous observed value). Encoder and decoder share it.
+inline int64_t Predict(const std::vector<int64_t>& v, const std::vector<uint8_t>& obs, size_t i,
+                       size_t n, int64_t prev) {
+  const bool has_l = i % n != 0 && obs[i - 1], has_u = i >= n && obs[i - n];
+  if (has_l && has_u && obs[i - n - 1])
+    return static_cast<int64_t>(static_cast<uint64_t>(v[i - 1]) + static_cast<uint64_t>(v[i - n]) -
+                                static_cast<uint64_t>(v[i - n - 1]));
+  if (has_l) return v[i - 1];
+  if (has_u) return v[i - n];
+  return prev;
+}
+
+/// SDT2, or nothing if the tile does not fit it: an unobserved cell (z NaN) must have
+/// count 0 and sigma NaN, an observed one a finite count and sigma, and every value must
+/// be within kMaxSteps steps.
+std::optional<std::string> PackV2(const DemTile& t) {
+  const size_t n = static_cast<size_t>(t.size), cells = n * n;
+  std::vector<uint8_t> obs(cells);
+  for (size_t i = 0; i < cells; ++i) {
+    obs[i] = !std::isnan(t.z_m[i]);
+    if (!obs[i] && (t.count[i] != 0.0f || !std::isnan(t.sigma_m[i]))) return std::nullopt;
+  }
+  std::string out = Header(kMagic2, t.size);
+  out.resize(8 + (cells + 7) / 8, '\0');
+  for (size_t i = 0; i < cells; ++i)
+    if (obs[i]) out[8 + i / 8] = static_cast<char>(out[8 + i / 8] | (1 << (i % 8)));
+  const std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
+  std::vector<int64_t> v(cells, 0);
+  for (int g = 0; g < 3; ++g) {
+    const std::vector<float>& src = *grids[g];
+    for (size_t i = 0; i < cells; ++i) {
+      if (!obs[i]) continue;
+      const double q = std::nearbyint(static_cast<double>(src[i]) * kSteps[g]);
+      if (!(std::fabs(q) <= kMaxSteps)) return std::nullopt;  // NaN or infinite too
+      v[i] = static_cast<int64_t>(q);
+    }
+    int64_t prev = 0;
+    for (size_t i = 0; i < cells; ++i) {
+      if (!obs[i]) continue;
+      const int64_t d = static_cast<int64_t>(static_cast<uint64_t>(v[i]) -
+                                             static_cast<uint64_t>(Predict(v, obs, i, n, prev)));
+      prev = v[i];
+      uint64_t z = (static_cast<uint64_t>(d) << 1) ^ static_cast<uint64_t>(d >> 63);  // zigzag
+      while (z >= 0x80) {
+        out.push_back(static_cast<char>(z | 0x80));
+        z >>= 7;
+      }
+      out.push_back(static_cast<char>(z));
+    }
+  }
+  return out;
+}
+
+Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::string& where,
+                         uint32_t size) {
+  const size_t n = size, cells = n * n, bitmap = (cells + 7) / 8;
+  if (bytes.size() < 8 + bitmap)
+    return MakeError(ErrorCode::kCorrupt, where + "truncated in its coverage bitmap");
+  std::vector<uint8_t> obs(cells);
+  const auto* in = reinterpret_cast<const uint8_t*>(bytes.data());
+  for (size_t i = 0; i < cells; ++i) obs[i] = (in[8 + i / 8] >> (i % 8)) & 1;
+  DemTile t = DemTile::Empty(id, static_cast<int>(size));
+  std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
+  std::vector<int64_t> v(cells, 0);
+  size_t pos = 8 + bitmap;
+  static const char* kNames[3] = {"elevation", "count", "sigma"};
+  for (int g = 0; g < 3; ++g) {
+    int64_t prev = 0;
+    for (size_t i = 0; i < cells; ++i) {
+      if (!obs[i]) continue;
+      uint64_t z = 0;
+      for (int shift = 0;; shift += 7) {
+        if (pos >= bytes.size() || shift > 63)
+          return MakeError(ErrorCode::kCorrupt, where + kNames[g] + " of cell " +
+                                                    std::to_string(i) + " truncated at byte " +
+                                                    std::to_string(pos));
+        const uint8_t b = in[pos++];
+        z |= static_cast<uint64_t>(b & 0x7f) << shift;
+        if (!(b & 0x80)) break;
+      }
+      const uint64_t d = (z >> 1) ^ (~(z & 1) + 1);  // un-zigzag
+      v[i] = static_cast<int64_t>(static_cast<uint64_t>(Predict(v, obs, i, n, prev)) + d);
+      prev = v[i];
+      if (!(std::fabs(static_cast<double>(v[i])) <= kMaxSteps))
+        return MakeError(ErrorCode::kCorrupt,
+                         where + kNames[g] + " of cell " + std::to_string(i) + " out of range");
+      (*grids[g])[i] = static_cast<float>(static_cast<double>(v[i]) / kSteps[g]);
+    }
+  }
+  if (pos != bytes.size())
+    return MakeError(ErrorCode::kCorrupt,
+                     where + std::to_string(bytes.size() - pos) + " bytes after the grids");
+  return t;
+}
+
+}  // namespace
+
+void QuantizeDemTile(DemTile& t) {
+  std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
+  for (size_t i = 0; i < t.z_m.size(); ++i) {
+    if (std::isnan(t.z_m[i])) continue;
+    for (int g = 0; g < 3; ++g) {
+      float& x = (*grids[g])[i];
+      const double q = std::nearbyint(static_cast<double>(x) * kSteps[g]);
+      if (std::fabs(q) <= kMaxSteps) x = static_cast<float>(q / kSteps[g]);
+    }
+  }
+}
+
+std::string PackDemTile(const DemTile& t) {
+  CheckGrids(t, "PackDemTile");
+  if (auto v2 = PackV2(t)) return std::move(*v2);
+  return PackV1(t);
+}
+
+Result<DemTile> UnpackDemTile(const TileId& id, const std::string& bytes) {
+  const std::string where = "DEM tile " + id.ToString() + ": ";
+  const bool v1 = bytes.size() >= 8 && std::memcmp(bytes.data(), kMagic1, 4) == 0;
+  const bool v2 = bytes.size() >= 8 && std::memcmp(bytes.data(), kMagic2, 4) == 0;
+  if (!v1 && !v2) return MakeError(ErrorCode::kCorrupt, where + "not a packed DEM tile");
+  uint32_t size = 0;
+  std::memcpy(&size, bytes.data() + 4, 4);
+  if (size == 0 || size > kMaxSize)
+    return MakeError(ErrorCode::kCorrupt, where + "size " + std::to_string(size));
+  return v1 ? UnpackV1(id, bytes, where, size) : UnpackV2(id, bytes, where, size);
 }
 
 }  // namespace strata::mapping

@@ -1,7 +1,13 @@
 #include "strata/mapping/heightmap.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <limits>
+
+#include "leaves_in.h"
 
 namespace strata::mapping {
 
@@ -11,16 +17,17 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
   h.cell_m = volume.config().voxel_m;
   const auto sdf = volume.sdf();
   const auto weight = volume.weight();
-  openvdb::CoordBBox bbox = sdf->evalActiveVoxelBoundingBox();
-  if (bbox.empty()) return h;
+  // The columns asked for, or those of every active voxel (a walk of the whole tree,
+  // which a region spares).
+  openvdb::CoordBBox bbox;
   if (region) {
-    const openvdb::Coord lo(std::max(bbox.min().x(), region->min().x()),
-                            std::max(bbox.min().y(), region->min().y()), bbox.min().z());
-    const openvdb::Coord hi(std::min(bbox.max().x(), region->max().x()),
-                            std::min(bbox.max().y(), region->max().y()), bbox.max().z());
-    if (lo.x() > hi.x() || lo.y() > hi.y()) return h;
-    bbox = openvdb::CoordBBox(lo, hi);
+    constexpr int kFar = 1 << 29;
+    bbox = openvdb::CoordBBox(openvdb::Coord(region->min().x(), region->min().y(), -kFar),
+                              openvdb::Coord(region->max().x(), region->max().y(), kFar));
+  } else {
+    bbox = sdf->evalActiveVoxelBoundingBox();
   }
+  if (bbox.empty() || sdf->tree().empty()) return h;
   h.i0 = bbox.min().x();
   h.j0 = bbox.min().y();
   h.nx = bbox.max().x() - h.i0 + 1;
@@ -31,9 +38,9 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
   auto sdf_acc = sdf->getConstAccessor();
   auto w_acc = weight->getConstAccessor();
   // Every valid voxel in front of the surface whose lower neighbour is valid and behind,
-  // leaf by leaf (leaves outside the columns asked for are skipped whole).
-  for (auto leaf = sdf->tree().cbeginLeaf(); leaf; ++leaf) {
-    if (!bbox.hasOverlap(leaf->getNodeBoundingBox())) continue;
+  // leaf by leaf; the tree is descended only where it meets the columns asked for.
+  ForEachLeafIn(sdf->tree(), bbox, [&](const auto& leaf_node) {
+    const auto* leaf = &leaf_node;
     for (auto it = leaf->cbeginValueOn(); it; ++it) {
       const float d_up = *it;
       if (!(d_up > 0)) continue;
@@ -53,38 +60,42 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
         h.weight[k] = std::min(w_up, w_lo);
       }
     }
-  }
+  });
   return h;
 }
 
 int64_t DropIsolatedCells(Heightmap& h, int r, double max_dev_m) {
   const std::vector<float> z = h.z_m;
-  int64_t dropped = 0;
-  std::vector<float> window;
-  for (int j = 0; j < h.ny; ++j) {
-    for (int i = 0; i < h.nx; ++i) {
-      const size_t k = static_cast<size_t>(j) * h.nx + i;
-      if (std::isnan(z[k])) continue;
-      window.clear();
-      for (int jj = std::max(0, j - r); jj <= std::min(h.ny - 1, j + r); ++jj)
-        for (int ii = std::max(0, i - r); ii <= std::min(h.nx - 1, i + r); ++ii) {
-          const float v = z[static_cast<size_t>(jj) * h.nx + ii];
-          if (!std::isnan(v)) window.push_back(v);
+  std::atomic<int64_t> dropped{0};
+  // Rows in parallel; each cell reads the input copy and writes only itself.
+  tbb::parallel_for(tbb::blocked_range<int>(0, h.ny), [&](const tbb::blocked_range<int>& rows) {
+    std::vector<float> window;
+    window.reserve(static_cast<size_t>(2 * r + 1) * (2 * r + 1));
+    int64_t n_dropped = 0;
+    for (int j = rows.begin(); j < rows.end(); ++j) {
+      for (int i = 0; i < h.nx; ++i) {
+        const size_t k = static_cast<size_t>(j) * h.nx + i;
+        if (std::isnan(z[k])) continue;
+        window.clear();
+        for (int jj = std::max(0, j - r); jj <= std::min(h.ny - 1, j + r); ++jj) {
+          const float* row = z.data() + static_cast<size_t>(jj) * h.nx;
+          for (int ii = std::max(0, i - r); ii <= std::min(h.nx - 1, i + r); ++ii)
+            if (!std::isnan(row[ii])) window.push_back(row[ii]);
         }
-      if (window.size() < 4) {  // itself and at most 2 others: a stray return
-        h.z_m[k] = std::numeric_limits<float>::quiet_NaN();
-        h.weight[k] = 0;
-        ++dropped;
-        continue;
-      }
-      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
-      if (std::fabs(z[k] - window[window.size() / 2]) > max_dev_m) {
-        h.z_m[k] = std::numeric_limits<float>::quiet_NaN();
-        h.weight[k] = 0;
-        ++dropped;
+        bool drop = window.size() < 4;  // itself and at most 2 others: a stray return
+        if (!drop) {
+          std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+          drop = std::fabs(z[k] - window[window.size() / 2]) > max_dev_m;
+        }
+        if (drop) {
+          h.z_m[k] = std::numeric_limits<float>::quiet_NaN();
+          h.weight[k] = 0;
+          ++n_dropped;
+        }
       }
     }
-  }
+    dropped += n_dropped;
+  });
   return dropped;
 }
 

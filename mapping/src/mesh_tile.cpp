@@ -11,6 +11,8 @@
 #include <cstring>
 #include <unordered_map>
 
+#include "leaves_in.h"
+
 namespace strata::mapping {
 namespace {
 
@@ -49,12 +51,11 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
   auto valid_acc = valid->getAccessor();
   auto w_acc = volume.weight()->getConstAccessor();
   const int lattice = stride - 1;  // stride is a power of two
-  for (auto leaf = volume.sdf()->tree().cbeginLeaf(); leaf; ++leaf) {
-    const openvdb::CoordBBox b = leaf->getNodeBoundingBox();
-    if (b.max().x() < lo.x() || b.min().x() > hi.x() || b.max().y() < lo.y() ||
-        b.min().y() > hi.y())
-      continue;
-    for (auto v = leaf->cbeginValueOn(); v; ++v) {
+  constexpr int kFar = 1 << 29;
+  const openvdb::CoordBBox columns(openvdb::Coord(lo.x(), lo.y(), -kFar),
+                                   openvdb::Coord(hi.x(), hi.y(), kFar));
+  ForEachLeafIn(volume.sdf()->tree(), columns, [&](const auto& leaf) {
+    for (auto v = leaf.cbeginValueOn(); v; ++v) {
       const openvdb::Coord ijk = v.getCoord();
       if (ijk.x() < lo.x() || ijk.x() > hi.x() || ijk.y() < lo.y() || ijk.y() > hi.y()) continue;
       if ((ijk.x() | ijk.y() | ijk.z()) & lattice) continue;
@@ -62,7 +63,7 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
       sdf_acc.setValue(q, *v);
       if (w_acc.getValue(ijk) >= min_weight && std::abs(*v) < trunc) valid_acc.setValueOn(q);
     }
-  }
+  });
   // OpenVDB's mask is by edge: the quad of an edge of cell ijk (its edges from ijk in +x,
   // +y, +z) joins the vertices of the four cells around that edge, which together span
   // ijk + [-1, 1]^3 except ijk - (1, 1, 1). The edges of ijk are meshed only if all those

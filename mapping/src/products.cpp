@@ -3,7 +3,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <optional>
 #include <set>
@@ -50,23 +52,62 @@ MercatorRect RectOfRange(const TileRange& t) {
   return {a.x0, a.y0, b.x1, b.y1};
 }
 
+/// One DEM tile of an update: its row in the store, and how this version re-makes it.
+struct DemJob {
+  TileId id;
+  /// Every pixel is re-made, so the store's tile is not needed as the base.
+  bool whole = false;
+  std::optional<TileRow> cur;  ///< the store's latest row
+  DemTile tile;                ///< after this version
+  PixelRect dirty;             ///< the pixels this version re-made
+  TileRow row;                 ///< the new row
+  bool changed = false;        ///< the row differs from the store's
+  bool observed = false;       ///< re-made, and with an observed cell
+  std::optional<Error> error;
+};
+
 /// The rows being made, and the tiles as they will be after this version.
 class DemUpdate {
  public:
-  DemUpdate(const Store& store, int64_t latest) : store_(store), latest_(latest) {}
+  DemUpdate(const Store& store, int64_t latest, int px) : store_(store), latest_(latest), px_(px) {}
 
-  /// Records `tile` as the new state of its id; true if it differs from the store's.
-  Result<bool> Offer(DemTile tile) {
-    const TileId id = tile.id;
-    auto cur = store_.Tile("dem", id, latest_);
-    if (!cur) return cur.error();
-    TileRow row{"dem", id, 0, {}, {}};
-    if (tile.AnyObserved()) row.data = PackDemTile(tile);
-    row.hash = Sha256(row.data.data(), row.data.size());
-    const bool changed = row.data.empty() ? cur->has_value() : !*cur || (*cur)->hash != row.hash;
-    if (changed) rows_.push_back(std::move(row));
-    tiles_[id] = std::move(tile);
-    return changed;
+  /// Makes the tiles of `jobs` (one zoom): reads their rows, then in parallel takes the
+  /// store's tile as the base (unless whole), lets `make` re-make pixels of it, and packs
+  /// and hashes what changed. Records the new tiles, for Get.
+  Result<void> Run(std::vector<DemJob>& jobs, const std::function<void(DemJob&)>& make) {
+    for (auto& j : jobs) {
+      auto cur = store_.Tile("dem", j.id, latest_);
+      if (!cur) return cur.error();
+      j.cur = std::move(*cur);
+    }
+    tbb::parallel_for(size_t{0}, jobs.size(), [&](size_t i) {
+      DemJob& j = jobs[i];
+      if (!j.whole && j.cur) {
+        auto t = DemTileOf(*j.cur);
+        if (!t) {
+          j.error = t.error();
+          return;
+        }
+        j.tile = std::move(*t);
+      } else {
+        j.tile = DemTile::Empty(j.id, px_);
+      }
+      make(j);
+      if (j.dirty.empty()) return;  // nothing re-made: the store's tile stands
+      QuantizeDemTile(j.tile);      // as the row will hold it, for the parents too
+      j.row = TileRow{"dem", j.id, 0, {}, {}};
+      j.observed = j.tile.AnyObserved();
+      if (j.observed) j.row.data = PackDemTile(j.tile);
+      j.row.hash = Sha256(j.row.data.data(), j.row.data.size());
+      j.changed = j.row.data.empty() ? j.cur.has_value() : !j.cur || j.cur->hash != j.row.hash;
+    });
+    for (auto& j : jobs) {
+      if (j.error) return *j.error;
+      if (j.changed) rows_.push_back(std::move(j.row));
+      j.cur.reset();
+      tiles_[j.id] = std::move(j.tile);
+    }
+    return {};
   }
 
   /// The tile after this version (nullptr where nothing is observed).
@@ -75,7 +116,7 @@ class DemUpdate {
     if (it == tiles_.end()) {
       auto cur = store_.Tile("dem", id, latest_);
       if (!cur) return cur.error();
-      DemTile t = DemTile::Empty(id, 1);
+      DemTile t = DemTile::Empty(id, px_);
       if (*cur) {
         auto u = DemTileOf(**cur);
         if (!u) return u.error();
@@ -91,9 +132,15 @@ class DemUpdate {
  private:
   const Store& store_;
   int64_t latest_;
+  int px_;
   std::map<TileId, DemTile> tiles_;
   std::vector<TileRow> rows_;
 };
+
+/// The map-frame cells (voxel columns) a tile's footprint covers, bounds included.
+openvdb::CoordBBox CellsOfTile(const SiteFrame& frame, const TileId& id, double vs) {
+  return CellsOfMercator(frame, TileBounds(id), vs, 0, {});
+}
 
 /// Adds the row of a tile of `layer` if its bytes differ from the store's latest; true if
 /// they did.
@@ -154,11 +201,13 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
   const int native = NativeZoom(frame.origin().lat_deg, vs, px);
   auto extent = store.TileExtent("dem", native);
   if (!extent) return extent.error();
-  const openvdb::CoordBBox all = volume.sdf()->evalActiveVoxelBoundingBox();
-  openvdb::CoordBBox region = *extent ? changes.bbox : all;
-  if (region.empty() || all.empty()) return std::vector<TileRow>();
+  // What changed, or everything for a store without DEM rows (the active bounding box
+  // is a walk of the whole tree, which an update spares).
+  openvdb::CoordBBox region = *extent ? changes.bbox : volume.sdf()->evalActiveVoxelBoundingBox();
+  if (region.empty() || volume.sdf()->tree().empty()) return std::vector<TileRow>();
 
-  // 1. The native tiles the changed cells (and their margin) touch.
+  // 1. The cells whose product surface may change (the changed columns and the margin
+  //    their change reaches), and the native tiles they touch.
   const openvdb::Coord m(config.margin_cells, config.margin_cells, 0);
   region = openvdb::CoordBBox(region.min() - m, region.max() + m);
   const TileRange nat = RangeOf(MercatorOfCells(frame, region, vs), native);
@@ -166,24 +215,32 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
   for (int y = nat.y0; y <= nat.y1; ++y)
     for (int x = nat.x0; x <= nat.x1; ++x) ids.push_back({native, x, y});
 
-  // 2. Their surface, from the columns under them plus the margin, rendered in parallel.
-  const openvdb::CoordBBox cells =
-      CellsOfMercator(frame, RectOfRange(nat), vs, config.margin_cells, all);
+  // 2. The surface there, from those columns plus the margin again (so that the filters
+  //    see whole windows), and the pixels of each native tile it reaches, re-rendered in
+  //    parallel over the store's tile.
+  const openvdb::CoordBBox cells(region.min() - m, region.max() + m);
   const Heightmap h = ProductSurface(volume, config.dem, &cells);
-  std::vector<DemTile> rendered(ids.size());
-  tbb::parallel_for(size_t{0}, ids.size(),
-                    [&](size_t i) { rendered[i] = RenderTile(h, frame, ids[i], config.dem); });
-
-  DemUpdate update(store, *latest);
-  std::set<TileId> changed;
+  const openvdb::Coord one(1, 1, 0);
+  const openvdb::CoordBBox inner(region.min() + one, region.max() - one);
+  std::vector<DemJob> jobs;
+  for (const auto& id : ids) {
+    const openvdb::CoordBBox tc = CellsOfTile(frame, id, vs);
+    DemJob j;
+    j.id = id;
+    j.whole = inner.min().x() <= tc.min().x() && tc.max().x() <= inner.max().x() &&
+              inner.min().y() <= tc.min().y() && tc.max().y() <= inner.max().y();
+    jobs.push_back(std::move(j));
+  }
+  DemUpdate update(store, *latest, px);
+  auto ran = update.Run(
+      jobs, [&](DemJob& j) { j.dirty = RenderTilePart(h, frame, region, config.dem, j.tile); });
+  if (!ran) return ran.error();
+  std::map<TileId, PixelRect> changed;  // tiles of the zoom done, and the pixels they changed
   TileRange footprint = *extent ? **extent : TileRange{native, nat.x1, nat.y1, nat.x0, nat.y0};
-  for (auto& t : rendered) {
-    const TileId id = t.id;
-    const bool observed = t.AnyObserved();
-    auto c = update.Offer(std::move(t));
-    if (!c) return c.error();
-    if (*c) changed.insert(id);
-    if (observed) {
+  for (const auto& j : jobs) {
+    if (j.changed) changed[j.id] = j.dirty;
+    if (j.observed) {
+      const TileId& id = j.id;
       footprint.x0 = std::min(footprint.x0, id.x), footprint.x1 = std::max(footprint.x1, id.x);
       footprint.y0 = std::min(footprint.y0, id.y), footprint.y1 = std::max(footprint.y1, id.y);
     }
@@ -207,31 +264,65 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
     }
   }
 
-  // 3. Down the pyramid: each parent of a changed tile from its four children.
-  //    Where the footprint grew so far that the site fits one tile only at a lower zoom
-  //    than before, the zooms new to the pyramid are built whole.
+  // 3. Down the pyramid: each parent of a changed tile re-made over the cells its changed
+  //    children changed (a parent cell depends on one child only). Where the footprint
+  //    grew so far that the site fits one tile only at a lower zoom than before, the
+  //    zooms new to the pyramid are built whole from all four children.
   const int min_zoom = DemZoomsOf(frame, vs, &footprint, px).min;
   const int old_min = *extent ? DemZoomsOf(frame, vs, &**extent, px).min : native;
   for (int z = native - 1; z >= min_zoom && (!changed.empty() || z < old_min); --z) {
-    std::set<TileId> parents;
-    for (const auto& c : changed) parents.insert({z, c.x >> 1, c.y >> 1});
+    std::map<TileId, std::vector<std::pair<int, PixelRect>>> parents;  // changed children
+    for (const auto& [c, dirty] : changed)
+      parents[{z, c.x >> 1, c.y >> 1}].push_back({(c.x & 1) | ((c.y & 1) << 1), dirty});
     if (z < old_min) {
       const TileRange all_z = RangeOf(RectOfRange(footprint), z);
       for (int y = all_z.y0; y <= all_z.y1; ++y)
-        for (int x = all_z.x0; x <= all_z.x1; ++x) parents.insert({z, x, y});
+        for (int x = all_z.x0; x <= all_z.x1; ++x) parents[{z, x, y}];
     }
-    changed.clear();
-    for (const auto& p : parents) {
-      const DemTile* children[4];
+    // The children each parent is made from, looked up before the parallel part (Get
+    // reads the store).
+    std::vector<DemJob> pjobs;
+    std::vector<std::array<const DemTile*, 4>> children;
+    for (const auto& [p, quads] : parents) {
+      DemJob j;
+      j.id = p;
+      std::array<const DemTile*, 4> ch{};
+      const PixelRect full = PixelRect::Whole(px);
+      int whole_quads = 0;
+      for (const auto& [q, dirty] : quads)
+        if (dirty.c0 == 0 && dirty.r0 == 0 && dirty.c1 == full.c1 && dirty.r1 == full.r1)
+          ++whole_quads;
+      j.whole = z < old_min || whole_quads == 4;
       for (int k = 0; k < 4; ++k) {
+        if (!j.whole &&
+            std::none_of(quads.begin(), quads.end(), [&](const auto& q) { return q.first == k; }))
+          continue;
         auto c = update.Get({z + 1, 2 * p.x + (k & 1), 2 * p.y + (k >> 1)});
         if (!c) return c.error();
-        children[k] = *c;
+        ch[k] = *c;
       }
-      auto c = update.Offer(Downsample(p, children, px));
-      if (!c) return c.error();
-      if (*c) changed.insert(p);
+      pjobs.push_back(std::move(j));
+      children.push_back(ch);
     }
+    const DemTile none = DemTile::Empty({}, px);
+    std::map<TileId, const std::vector<std::pair<int, PixelRect>>*> quads_of;
+    for (const auto& [p, quads] : parents) quads_of[p] = &quads;
+    auto pran = update.Run(pjobs, [&](DemJob& j) {
+      const size_t i = static_cast<size_t>(&j - pjobs.data());
+      const auto& ch = children[i];
+      if (j.whole) {
+        for (int k = 0; k < 4; ++k)
+          if (ch[k]) DownsampleInto(*ch[k], k, PixelRect::Whole(px), j.tile);
+        j.dirty = PixelRect::Whole(px);
+        return;
+      }
+      for (const auto& [q, dirty] : *quads_of.at(j.id))  // an absent child: nothing observed
+        j.dirty.Expand(DownsampleInto(ch[q] ? *ch[q] : none, q, dirty, j.tile));
+    });
+    if (!pran) return pran.error();
+    changed.clear();
+    for (const auto& j : pjobs)
+      if (j.changed) changed[j.id] = j.dirty;
   }
   std::vector<TileRow> rows = update.TakeRows();
   for (auto& r : mesh_rows) rows.push_back(std::move(r));

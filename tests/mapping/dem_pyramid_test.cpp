@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace strata::mapping {
 namespace {
@@ -80,6 +82,93 @@ TEST(DemPyramid, DownsampleAveragesChildren) {
   EXPECT_FLOAT_EQ(p.z_m[3], 2.5f);
   EXPECT_TRUE(std::isnan(p.z_m[8]));      // south half: no children
   EXPECT_NEAR(p.sigma_m[0], 0.05, 1e-6);  // sigma of a mean of 4
+}
+
+bool SameBits(float a, float b) { return std::memcmp(&a, &b, 4) == 0; }
+
+TEST(DemPyramid, RePaintingTheChangedCellsOfATileEqualsRenderingItWhole) {
+  // A wavy floor over [-12, 12]^2 at 40.7 N (native zoom 21: a tile is about 14 m).
+  TsdfVolume v;
+  std::vector<Eigen::Vector3f> pts;
+  for (double x = -12; x <= 12; x += 0.05)
+    for (double y = -12; y <= 12; y += 0.05)
+      pts.emplace_back(x, y, static_cast<float>(-5 + 0.3 * std::sin(0.5 * x) * std::cos(0.4 * y)));
+  std::vector<std::vector<Eigen::Vector3f>> groups(13 * 13);
+  for (const auto& p : pts)
+    groups[std::lround((p.x() + 12) / 2) * 13 + std::lround((p.y() + 12) / 2)].push_back(p);
+  std::vector<ScanView> views;
+  for (int gx = 0; gx < 13; ++gx)
+    for (int gy = 0; gy < 13; ++gy)
+      views.push_back(
+          {Eigen::Vector3d(gx * 2.0 - 12, gy * 2.0 - 12, 0), &groups[gx * 13 + gy], 1.0f});
+  v.IntegrateRays(views);
+  v.IntegrateRays(views);
+  const SiteFrame frame({40.7, -8.1, 0.0});
+  const DemConfig config;
+  const Heightmap whole_h = ProductSurface(v, config);
+  double mx = 0, my = 0;
+  LonLatToMercator(-8.1, 40.7, mx, my);
+  const TileId id = TileAt(mx, my, 21);
+  const DemTile whole = RenderTile(whole_h, frame, id, config);
+  ASSERT_TRUE(whole.AnyObserved());
+
+  // The cells an update changed (2 m x 3 m near the origin), the surface over them plus a
+  // margin of 6 cells, as UpdateProducts does.
+  const openvdb::CoordBBox changed(openvdb::Coord(-10, -5, 0), openvdb::Coord(10, 25, 0));
+  const openvdb::CoordBBox around(openvdb::Coord(-16, -11, 0), openvdb::Coord(16, 31, 0));
+  const Heightmap part_h = ProductSurface(v, config, &around);
+  DemTile stale = DemTile::Empty(id, 256);
+  std::fill(stale.z_m.begin(), stale.z_m.end(), 99.0f);
+  const PixelRect dirty = RenderTilePart(part_h, frame, changed, config, stale);
+  ASSERT_FALSE(dirty.empty());
+  int remade = 0, kept = 0;
+  for (int r = 0; r < 256; ++r) {
+    for (int c = 0; c < 256; ++c) {
+      const size_t k = static_cast<size_t>(r) * 256 + c;
+      const bool in_rect = c >= dirty.c0 && c <= dirty.c1 && r >= dirty.r0 && r <= dirty.r1;
+      if (stale.z_m[k] == 99.0f) {
+        ++kept;
+        continue;
+      }
+      ++remade;
+      EXPECT_TRUE(in_rect) << c << "," << r;
+      EXPECT_TRUE(SameBits(stale.z_m[k], whole.z_m[k])) << c << "," << r;
+      EXPECT_TRUE(SameBits(stale.count[k], whole.count[k])) << c << "," << r;
+      EXPECT_TRUE(SameBits(stale.sigma_m[k], whole.sigma_m[k])) << c << "," << r;
+    }
+  }
+  // About the changed 2.1 m x 3.1 m in cells of 6.3 cm at this latitude.
+  EXPECT_GT(remade, 1200);
+  EXPECT_GT(kept, 256 * 256 / 2);
+}
+
+TEST(DemPyramid, DownsampleIntoPatchesTheQuarterOfAChangedChild) {
+  DemTile ch[4];
+  for (int q = 0; q < 4; ++q) {
+    ch[q] = DemTile::Empty({9, q & 1, q >> 1}, 8);
+    for (size_t k = 0; k < 64; ++k) {
+      if ((k + q) % 5 == 0) continue;
+      ch[q].z_m[k] = static_cast<float>(q + 0.1 * k), ch[q].count[k] = 1 + q;
+      ch[q].sigma_m[k] = 0.03f;
+    }
+  }
+  const DemTile* all[4] = {&ch[0], &ch[1], &ch[2], &ch[3]};
+  DemTile parent = Downsample({8, 0, 0}, all, 8);
+  // Child 3 (south-east) changes in its columns 2..5, rows 1..2.
+  const PixelRect rect{2, 1, 5, 2};
+  for (int r = rect.r0; r <= rect.r1; ++r)
+    for (int c = rect.c0; c <= rect.c1; ++c) ch[3].z_m[r * 8 + c] = -7.0f - c;
+  const PixelRect done = DownsampleInto(ch[3], 3, rect, parent);
+  EXPECT_EQ(done.c0, 4 + 1);
+  EXPECT_EQ(done.c1, 4 + 2);
+  EXPECT_EQ(done.r0, 4 + 0);
+  EXPECT_EQ(done.r1, 4 + 1);
+  const DemTile want = Downsample({8, 0, 0}, all, 8);
+  for (size_t k = 0; k < 64; ++k) {
+    EXPECT_TRUE(SameBits(parent.z_m[k], want.z_m[k])) << k;
+    EXPECT_TRUE(SameBits(parent.count[k], want.count[k])) << k;
+    EXPECT_TRUE(SameBits(parent.sigma_m[k], want.sigma_m[k])) << k;
+  }
 }
 
 }  // namespace

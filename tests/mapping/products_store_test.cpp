@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 
 #include "strata/mapping/products.h"
@@ -152,21 +153,99 @@ TEST_F(ProductsStoreTest, ATamperedTileRowFailsVerification) {
   EXPECT_NE(r.problem.find("does not match its hash"), std::string::npos) << r.problem;
 }
 
-TEST(DemTilePack, RoundTripsEveryBitIncludingNaN) {
+/// Bit for bit, NaN where the other is NaN.
+bool SameBits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * 4) == 0;
+}
+
+/// A tile as the pyramid makes them: a sloping, rough floor over part of it, the rest
+/// unobserved.
+DemTile Floor(int n) {
+  DemTile t = DemTile::Empty({21, 5, 7}, n);
+  for (int r = 0; r < n; ++r) {
+    for (int c = 0; c < n; ++c) {
+      if (c + r < n / 3) continue;  // an unobserved corner
+      const size_t k = static_cast<size_t>(r) * n + c;
+      t.z_m[k] = static_cast<float>(-112.5 + 0.03 * c - 0.01 * r + 0.004 * std::sin(1.3 * k));
+      t.count[k] = static_cast<float>(1 + (k % 7) * 0.37);
+      t.sigma_m[k] = static_cast<float>(0.05 / std::sqrt(t.count[k]));
+    }
+  }
+  return t;
+}
+
+TEST(DemTilePack, AQuantizedTileRoundTripsBitForBit) {
+  const DemTile t = Floor(256);
+  DemTile q = t;
+  QuantizeDemTile(q);
+  for (size_t k = 0; k < t.z_m.size(); ++k) {
+    if (std::isnan(t.z_m[k])) continue;
+    ASSERT_NEAR(q.z_m[k], t.z_m[k], 0.0005 + 1e-5) << k;  // 1 mm steps, float rounding
+    ASSERT_NEAR(q.count[k], t.count[k], 1.0 / 512 + 1e-6) << k;
+    ASSERT_NEAR(q.sigma_m[k], t.sigma_m[k], 0.000005 + 1e-9) << k;
+  }
+  const std::string packed = PackDemTile(t);
+  EXPECT_EQ(packed.substr(0, 4), "SDT2");
+  EXPECT_EQ(PackDemTile(q), packed);  // packing rounds as QuantizeDemTile does
+  // Less than half the float grids even with 4 mm of noise from cell to cell and counts
+  // that jump (real terrain packs to a third: BENCHMARKS.md).
+  EXPECT_LT(packed.size(), t.z_m.size() * 12 / 2) << packed.size();
+  auto back = UnpackDemTile(t.id, packed);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_TRUE(SameBits(back->z_m, q.z_m));
+  EXPECT_TRUE(SameBits(back->count, q.count));
+  EXPECT_TRUE(SameBits(back->sigma_m, q.sigma_m));
+  EXPECT_EQ(PackDemTile(*back), packed);
+  DemTile again = *back;
+  QuantizeDemTile(again);  // idempotent
+  EXPECT_TRUE(SameBits(again.z_m, q.z_m));
+}
+
+TEST(DemTilePack, ATileOutsideTheQuantizedFormIsKeptExactly) {
   DemTile t = DemTile::Empty({21, 5, 7}, 64);
   for (size_t k = 0; k < t.z_m.size(); k += 3) {
     t.z_m[k] = -12.5f + 0.001f * k;
     t.count[k] = 3;
     t.sigma_m[k] = 0.02f;
   }
+  t.count[1] = 2;  // a count where nothing is observed: not SDT2's form
   const std::string packed = PackDemTile(t);
-  EXPECT_LT(packed.size(), t.z_m.size() * 12 / 2);
+  EXPECT_EQ(packed.substr(0, 4), "SDT1");
   auto back = UnpackDemTile(t.id, packed);
   ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_TRUE(SameBits(back->z_m, t.z_m));
+  EXPECT_TRUE(SameBits(back->count, t.count));
+  EXPECT_TRUE(SameBits(back->sigma_m, t.sigma_m));
   EXPECT_EQ(PackDemTile(*back), packed);
-  EXPECT_EQ(std::memcmp(back->z_m.data(), t.z_m.data(), t.z_m.size() * 4), 0);
-  EXPECT_EQ(UnpackDemTile(t.id, packed.substr(0, 20)).error().code, ErrorCode::kCorrupt);
-  EXPECT_EQ(UnpackDemTile(t.id, "junk").error().code, ErrorCode::kCorrupt);
+  // An infinite height does not fit either.
+  t.count[1] = 0;
+  t.z_m[0] = INFINITY;
+  EXPECT_EQ(PackDemTile(t).substr(0, 4), "SDT1");
+}
+
+TEST(DemTilePack, DamagedRowsAreErrorsThatNameTheTile) {
+  const DemTile t = Floor(32);
+  const std::string good = PackDemTile(t);
+  for (const std::string& bad :
+       {std::string("junk"), good.substr(0, 20), good.substr(0, good.size() - 1), good + '\0',
+        good.substr(0, 4) + std::string("\0\0\0\0", 4) + good.substr(8)}) {
+    auto r = UnpackDemTile(t.id, bad);
+    ASSERT_FALSE(r.ok()) << bad.size();
+    EXPECT_EQ(r.error().code, ErrorCode::kCorrupt);
+    EXPECT_NE(r.error().message.find(t.id.ToString()), std::string::npos) << r.error().message;
+  }
+  // Any byte changed: an error or a tile, never a crash; the header and the bitmap
+  // change what is read, the grids only values.
+  uint32_t seed = 12345;
+  int errors = 0;
+  for (int i = 0; i < 300; ++i) {
+    std::string m = good;
+    seed = seed * 1664525u + 1013904223u;
+    m[seed % m.size()] ^= static_cast<char>(1 + (seed >> 24) % 255);
+    auto r = UnpackDemTile(t.id, m);
+    if (!r.ok()) ++errors;
+  }
+  EXPECT_GT(errors, 0);
 }
 
 }  // namespace

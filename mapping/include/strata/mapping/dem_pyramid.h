@@ -73,10 +73,35 @@ Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const
 DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
                    const DemConfig& config = {});
 
+/// A rectangle of a tile's pixels (columns c0..c1, rows r0..r1, inclusive), as an update
+/// re-makes them; empty when c0 > c1.
+struct PixelRect {
+  int c0 = 0, r0 = 0, c1 = -1, r1 = -1;
+  bool empty() const { return c0 > c1 || r0 > r1; }
+  void Expand(int c, int r);
+  void Expand(const PixelRect& o);
+  static PixelRect Whole(int n) { return {0, 0, n - 1, n - 1}; }
+};
+
+/// Re-renders, as RenderTile would, the pixels of `tile` whose bilinear sample touches a
+/// map-frame cell (voxel column) inside `cells`; the other pixels are left as they are.
+/// `h` must be exact one cell around `cells` (an incremental update's surface: the
+/// changed columns plus the margin their change reaches). Returns the pixels re-made.
+PixelRect RenderTilePart(const Heightmap& h, const SiteFrame& frame,
+                         const openvdb::CoordBBox& cells, const DemConfig& config, DemTile& tile);
+
 /// A parent tile from its four children (nullptr = absent): each parent cell is the mean
 /// of the observed cells of its 2 x 2 children cells; counts add; sigma is that of the
 /// mean.
 DemTile Downsample(const TileId& parent, const DemTile* const children[4], int tile_px);
+
+/// Re-makes, as Downsample would, the parent cells over `child_rect` of `child`, which is
+/// the parent's child number `quadrant` (bit 0: east half, bit 1: south half). Each parent
+/// cell depends on one child only, so an update patches a parent from the children it
+/// changed. Returns the parent's pixels re-made. @throw std::invalid_argument if the
+/// sizes differ or are odd.
+PixelRect DownsampleInto(const DemTile& child, int quadrant, const PixelRect& child_rect,
+                         DemTile& parent);
 
 /// Every tile of the site's pyramid that has at least one observed cell.
 std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,

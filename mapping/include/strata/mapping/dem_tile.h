@@ -63,13 +63,28 @@ Result<std::string> EncodeDemGeoTiff(const DemTile& tile);
 /// @throw std::invalid_argument if z_m is not size x size.
 std::string EncodeDemF32(const DemTile& tile);
 
-/// The store's row format of a DEM tile (layer "dem"): "SDT1", the size as a 4-byte
-/// little-endian integer, then zlib (deflate) of the three grids z_m, count, sigma_m as
-/// little-endian float32, each byte-plane shuffled (all first bytes, then all second ...),
-/// which halves the size of smooth terrain. Deterministic: the same tile, the same bytes.
+/// The precision of the store's DEM rows, far below a sounding's (5 cm) and Terrarium's
+/// step (3.9 mm): elevation to 1 mm, uncertainty to 0.01 mm, count to 1/256. Rounds an
+/// observed cell's values to it, in place; exact to the float below 8 km of height
+/// (beyond, a value may move by one step on a second call). The pyramid rounds every tile
+/// it makes, so that a tile built from the store's rows equals one built from floats.
+void QuantizeDemTile(DemTile& tile);
+
+/// The store's row format of a DEM tile (layer "dem"): "SDT2", the size as a 4-byte
+/// little-endian integer, a coverage bitmap (bit i of byte i / 8: cell i observed, rows
+/// from the north), then for the grids z_m, count and sigma_m in turn, over the observed
+/// cells in raster order, each value in QuantizeDemTile's steps minus its prediction
+/// (left + up - up-left where all three are observed, else left, else up, else the previous
+/// observed value), zigzag-varint coded: 3.6 bytes a cell on the bejanca survey, a third of
+/// the float grids, in about a millisecond. A tile that does not fit (an unobserved cell
+/// with a count or a sigma, an observed one without, a value out of range) is kept
+/// exactly as "SDT1": the three grids as little-endian float32 byte planes, deflated, as
+/// stores before SDT2 hold them. Deterministic: the same tile, the same bytes; a
+/// quantized tile round-trips bit for bit.
 /// @throw std::invalid_argument if the grids are not size x size (size 1..4096).
 std::string PackDemTile(const DemTile& tile);
-/// The tile back from PackDemTile's bytes. Errors: kCorrupt (magic, size, zlib).
+/// The tile back from PackDemTile's bytes (SDT2 or SDT1). Errors: kCorrupt (magic, size,
+/// truncated or trailing bytes, values out of range, zlib), naming the grid and cell.
 Result<DemTile> UnpackDemTile(const TileId& id, const std::string& bytes);
 
 }  // namespace strata::mapping
