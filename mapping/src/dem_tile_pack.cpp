@@ -3,6 +3,7 @@
 // byte planes deflated, for any other tile (and read from stores written before SDT2).
 #include <zlib.h>
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -101,30 +102,48 @@ inline int64_t Predict(const std::vector<int64_t>& v, const std::vector<uint8_t>
   return prev;
 }
 
+/// x in steps of `step` per unit, rounded half away from zero; false if beyond kMaxSteps
+/// (or NaN). Inline (a libm call per value costs as much as the rest of the packing).
+inline bool ToSteps(float x, double step, int64_t& q) {
+  const double s = static_cast<double>(x) * step;
+  if (!(std::fabs(s) <= kMaxSteps)) return false;
+  q = static_cast<int64_t>(s + (s >= 0 ? 0.5 : -0.5));
+  return true;
+}
+
+/// Scratch grids of one thread, kept between tiles (a fresh 512 kB grid per tile is page
+/// faults).
+struct Scratch {
+  std::vector<uint8_t> obs, out;
+  std::vector<int64_t> v;
+  void Fit(size_t cells) {
+    if (obs.size() < cells) obs.resize(cells), v.resize(cells), out.resize(8 + cells * 31);
+  }
+};
+thread_local Scratch scratch;
+
 /// SDT2, or nothing if the tile does not fit it: an unobserved cell (z NaN) must have
 /// count 0 and sigma NaN, an observed one a finite count and sigma, and every value must
 /// be within kMaxSteps steps.
 std::optional<std::string> PackV2(const DemTile& t) {
-  const size_t n = static_cast<size_t>(t.size), cells = n * n;
-  std::vector<uint8_t> obs(cells);
+  const size_t n = static_cast<size_t>(t.size), cells = n * n, bitmap = (cells + 7) / 8;
+  Scratch& sc = scratch;
+  sc.Fit(cells);
+  std::vector<uint8_t>& obs = sc.obs;
+  std::vector<int64_t>& v = sc.v;
+  uint8_t* const out = sc.out.data();
+  std::memset(out + 8, 0, bitmap);
   for (size_t i = 0; i < cells; ++i) {
     obs[i] = !std::isnan(t.z_m[i]);
     if (!obs[i] && (t.count[i] != 0.0f || !std::isnan(t.sigma_m[i]))) return std::nullopt;
+    out[8 + i / 8] |= static_cast<uint8_t>(obs[i] << (i % 8));
   }
-  std::string out = Header(kMagic2, t.size);
-  out.resize(8 + (cells + 7) / 8, '\0');
-  for (size_t i = 0; i < cells; ++i)
-    if (obs[i]) out[8 + i / 8] = static_cast<char>(out[8 + i / 8] | (1 << (i % 8)));
+  uint8_t* w = out + 8 + bitmap;
   const std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
-  std::vector<int64_t> v(cells, 0);
   for (int g = 0; g < 3; ++g) {
-    const std::vector<float>& src = *grids[g];
-    for (size_t i = 0; i < cells; ++i) {
-      if (!obs[i]) continue;
-      const double q = std::nearbyint(static_cast<double>(src[i]) * kSteps[g]);
-      if (!(std::fabs(q) <= kMaxSteps)) return std::nullopt;  // NaN or infinite too
-      v[i] = static_cast<int64_t>(q);
-    }
+    const float* src = grids[g]->data();
+    for (size_t i = 0; i < cells; ++i)
+      if (obs[i] && !ToSteps(src[i], kSteps[g], v[i])) return std::nullopt;  // NaN, inf too
     int64_t prev = 0;
     for (size_t i = 0; i < cells; ++i) {
       if (!obs[i]) continue;
@@ -133,13 +152,15 @@ std::optional<std::string> PackV2(const DemTile& t) {
       prev = v[i];
       uint64_t z = (static_cast<uint64_t>(d) << 1) ^ static_cast<uint64_t>(d >> 63);  // zigzag
       while (z >= 0x80) {
-        out.push_back(static_cast<char>(z | 0x80));
+        *w++ = static_cast<uint8_t>(z | 0x80);
         z >>= 7;
       }
-      out.push_back(static_cast<char>(z));
+      *w++ = static_cast<uint8_t>(z);
     }
   }
-  return out;
+  std::string packed = Header(kMagic2, t.size);
+  packed.append(reinterpret_cast<const char*>(out + 8), static_cast<size_t>(w - (out + 8)));
+  return packed;
 }
 
 Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::string& where,
@@ -147,25 +168,30 @@ Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::
   const size_t n = size, cells = n * n, bitmap = (cells + 7) / 8;
   if (bytes.size() < 8 + bitmap)
     return MakeError(ErrorCode::kCorrupt, where + "truncated in its coverage bitmap");
-  std::vector<uint8_t> obs(cells);
+  Scratch& sc = scratch;
+  sc.Fit(cells);
+  std::vector<uint8_t>& obs = sc.obs;
+  std::vector<int64_t>& v = sc.v;
   const auto* in = reinterpret_cast<const uint8_t*>(bytes.data());
+  const uint8_t* const end = in + bytes.size();
   for (size_t i = 0; i < cells; ++i) obs[i] = (in[8 + i / 8] >> (i % 8)) & 1;
   DemTile t = DemTile::Empty(id, static_cast<int>(size));
   std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
-  std::vector<int64_t> v(cells, 0);
-  size_t pos = 8 + bitmap;
+  const uint8_t* r = in + 8 + bitmap;
   static const char* kNames[3] = {"elevation", "count", "sigma"};
   for (int g = 0; g < 3; ++g) {
+    float* dst = grids[g]->data();
+    const double step = kSteps[g];
     int64_t prev = 0;
     for (size_t i = 0; i < cells; ++i) {
       if (!obs[i]) continue;
       uint64_t z = 0;
       for (int shift = 0;; shift += 7) {
-        if (pos >= bytes.size() || shift > 63)
+        if (r == end || shift > 63)
           return MakeError(ErrorCode::kCorrupt, where + kNames[g] + " of cell " +
                                                     std::to_string(i) + " truncated at byte " +
-                                                    std::to_string(pos));
-        const uint8_t b = in[pos++];
+                                                    std::to_string(r - in));
+        const uint8_t b = *r++;
         z |= static_cast<uint64_t>(b & 0x7f) << shift;
         if (!(b & 0x80)) break;
       }
@@ -175,28 +201,34 @@ Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::
       if (!(std::fabs(static_cast<double>(v[i])) <= kMaxSteps))
         return MakeError(ErrorCode::kCorrupt,
                          where + kNames[g] + " of cell " + std::to_string(i) + " out of range");
-      (*grids[g])[i] = static_cast<float>(static_cast<double>(v[i]) / kSteps[g]);
+      dst[i] = static_cast<float>(static_cast<double>(v[i]) / step);
     }
   }
-  if (pos != bytes.size())
+  if (r != end)
     return MakeError(ErrorCode::kCorrupt,
-                     where + std::to_string(bytes.size() - pos) + " bytes after the grids");
+                     where + std::to_string(end - r) + " bytes after the grids");
   return t;
 }
 
 }  // namespace
 
-void QuantizeDemTile(DemTile& t) {
+void QuantizeDemTile(DemTile& t, const PixelRect& rect) {
   std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};
-  for (size_t i = 0; i < t.z_m.size(); ++i) {
-    if (std::isnan(t.z_m[i])) continue;
-    for (int g = 0; g < 3; ++g) {
-      float& x = (*grids[g])[i];
-      const double q = std::nearbyint(static_cast<double>(x) * kSteps[g]);
-      if (std::fabs(q) <= kMaxSteps) x = static_cast<float>(q / kSteps[g]);
+  const int n = t.size;
+  for (int r = std::max(0, rect.r0); r <= std::min(n - 1, rect.r1); ++r) {
+    for (int c = std::max(0, rect.c0); c <= std::min(n - 1, rect.c1); ++c) {
+      const size_t i = static_cast<size_t>(r) * n + c;
+      if (std::isnan(t.z_m[i])) continue;
+      for (int g = 0; g < 3; ++g) {
+        float& x = (*grids[g])[i];
+        int64_t q = 0;
+        if (ToSteps(x, kSteps[g], q)) x = static_cast<float>(static_cast<double>(q) / kSteps[g]);
+      }
     }
   }
 }
+
+void QuantizeDemTile(DemTile& t) { QuantizeDemTile(t, {0, 0, t.size - 1, t.size - 1}); }
 
 std::string PackDemTile(const DemTile& t) {
   CheckGrids(t, "PackDemTile");

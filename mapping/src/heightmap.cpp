@@ -37,21 +37,33 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
   h.weight.assign(h.z_m.size(), 0.0f);
   auto sdf_acc = sdf->getConstAccessor();
   auto w_acc = weight->getConstAccessor();
+  const auto& w_tree = weight->tree();
   // Every valid voxel in front of the surface whose lower neighbour is valid and behind,
-  // leaf by leaf; the tree is descended only where it meets the columns asked for.
-  ForEachLeafIn(sdf->tree(), bbox, [&](const auto& leaf_node) {
-    const auto* leaf = &leaf_node;
-    for (auto it = leaf->cbeginValueOn(); it; ++it) {
-      const float d_up = *it;
+  // leaf by leaf; the tree is descended only where it meets the columns asked for. The
+  // lower neighbour is in the same leaf unless the voxel is at its bottom (z is the
+  // fastest of a leaf's offsets), and the weights' leaves are the SDF's.
+  ForEachLeafIn(sdf->tree(), bbox, [&](const auto& leaf) {
+    const auto* w_leaf = w_tree.probeConstLeaf(leaf.origin());
+    const auto& on = leaf.getValueMask();
+    for (auto it = on.beginOn(); it; ++it) {
+      const openvdb::Index n = it.pos();
+      const float d_up = leaf.getValue(n);
       if (!(d_up > 0)) continue;
-      const openvdb::Coord up = it.getCoord();
+      const openvdb::Coord up = leaf.offsetToGlobalCoord(n);
       if (!bbox.isInside(up)) continue;
-      const float w_up = w_acc.getValue(up);
+      const float w_up = w_leaf ? w_leaf->getValue(n) : w_acc.getValue(up);
       if (w_up < min_weight) continue;
       const openvdb::Coord lo = up.offsetBy(0, 0, -1);
-      float d_lo = 0;
-      if (!sdf_acc.probeValue(lo, d_lo) || !(d_lo <= 0)) continue;
-      const float w_lo = w_acc.getValue(lo);
+      float d_lo = 0, w_lo = 0;
+      if (n & 7) {
+        if (!on.isOn(n - 1)) continue;
+        d_lo = leaf.getValue(n - 1);
+        if (!(d_lo <= 0)) continue;
+        w_lo = w_leaf ? w_leaf->getValue(n - 1) : w_acc.getValue(lo);
+      } else {
+        if (!sdf_acc.probeValue(lo, d_lo) || !(d_lo <= 0)) continue;
+        w_lo = w_acc.getValue(lo);
+      }
       if (w_lo < min_weight) continue;
       const double z = (lo.z() + (0.0 - d_lo) / (d_up - d_lo)) * h.cell_m;
       const size_t k = static_cast<size_t>(up.y() - h.j0) * h.nx + (up.x() - h.i0);
@@ -77,13 +89,19 @@ int64_t DropIsolatedCells(Heightmap& h, int r, double max_dev_m) {
         const size_t k = static_cast<size_t>(j) * h.nx + i;
         if (std::isnan(z[k])) continue;
         window.clear();
+        float lo = z[k], hi = z[k];
         for (int jj = std::max(0, j - r); jj <= std::min(h.ny - 1, j + r); ++jj) {
           const float* row = z.data() + static_cast<size_t>(jj) * h.nx;
-          for (int ii = std::max(0, i - r); ii <= std::min(h.nx - 1, i + r); ++ii)
-            if (!std::isnan(row[ii])) window.push_back(row[ii]);
+          for (int ii = std::max(0, i - r); ii <= std::min(h.nx - 1, i + r); ++ii) {
+            if (std::isnan(row[ii])) continue;
+            window.push_back(row[ii]);
+            lo = std::min(lo, row[ii]), hi = std::max(hi, row[ii]);
+          }
         }
         bool drop = window.size() < 4;  // itself and at most 2 others: a stray return
-        if (!drop) {
+        // The median is within [lo, hi], and so is the cell: where that span is within
+        // the tolerance (smooth ground, most cells) the median is not needed.
+        if (!drop && hi - lo > max_dev_m) {
           std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
           drop = std::fabs(z[k] - window[window.size() / 2]) > max_dev_m;
         }

@@ -54,14 +54,31 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
   constexpr int kFar = 1 << 29;
   const openvdb::CoordBBox columns(openvdb::Coord(lo.x(), lo.y(), -kFar),
                                    openvdb::Coord(hi.x(), hi.y(), kFar));
+  const auto& w_tree = volume.weight()->tree();
   ForEachLeafIn(volume.sdf()->tree(), columns, [&](const auto& leaf) {
+    const auto* w_leaf = w_tree.probeConstLeaf(leaf.origin());  // the SDF's topology
+    const openvdb::CoordBBox b = leaf.getNodeBoundingBox();
+    if (stride == 1 && w_leaf && b.min().x() >= lo.x() && b.max().x() <= hi.x() &&
+        b.min().y() >= lo.y() && b.max().y() <= hi.y()) {
+      // A leaf inside the columns at full resolution: copied whole, the inactive voxels
+      // set to the background as a voxel-by-voxel copy leaves them.
+      auto* copy = new openvdb::FloatTree::LeafNodeType(leaf);
+      for (auto off = copy->beginValueOff(); off; ++off) off.setValue(trunc);
+      sdf_acc.addLeaf(copy);
+      auto* valid_leaf = valid_acc.touchLeaf(leaf.origin());
+      for (auto v = leaf.cbeginValueOn(); v; ++v)
+        if (w_leaf->getValue(v.pos()) >= min_weight && std::abs(*v) < trunc)
+          valid_leaf->setValueOn(v.pos());
+      return;
+    }
     for (auto v = leaf.cbeginValueOn(); v; ++v) {
       const openvdb::Coord ijk = v.getCoord();
       if (ijk.x() < lo.x() || ijk.x() > hi.x() || ijk.y() < lo.y() || ijk.y() > hi.y()) continue;
       if ((ijk.x() | ijk.y() | ijk.z()) & lattice) continue;
       const openvdb::Coord q(ijk.x() / stride, ijk.y() / stride, ijk.z() / stride);
       sdf_acc.setValue(q, *v);
-      if (w_acc.getValue(ijk) >= min_weight && std::abs(*v) < trunc) valid_acc.setValueOn(q);
+      const float w = w_leaf ? w_leaf->getValue(v.pos()) : w_acc.getValue(ijk);
+      if (w >= min_weight && std::abs(*v) < trunc) valid_acc.setValueOn(q);
     }
   });
   // OpenVDB's mask is by edge: the quad of an edge of cell ijk (its edges from ijk in +x,
@@ -73,12 +90,38 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
   c.cells = openvdb::BoolGrid::create(false);
   c.cells->setTransform(c.sdf->transform().copy());
   auto cell_acc = c.cells->getAccessor();
-  for (auto v = valid->cbeginValueOn(); v; ++v) {
-    const openvdb::Coord ijk = v.getCoord();
-    bool all = true;
-    for (int d = 1; d < 27 && all; ++d)  // d = 0 is (-1, -1, -1)
-      all = valid_acc.isValueOn(ijk.offsetBy(d % 3 - 1, (d / 3) % 3 - 1, d / 9 - 1));
-    if (all) cell_acc.setValueOn(ijk);
+  const auto& valid_tree = valid->tree();
+  // Leaf by leaf, the valid flags of the leaf and the voxel around it in a dense 10^3 block
+  // (27 leaf lookups instead of 26 per voxel).
+  std::array<uint8_t, 1000> near{};
+  const auto at = [](int x, int y, int z) { return (x + 1) * 100 + (y + 1) * 10 + (z + 1); };
+  for (auto leaf = valid_tree.cbeginLeaf(); leaf; ++leaf) {
+    const openvdb::Coord o = leaf->origin();
+    near.fill(0);
+    for (int d = 0; d < 27; ++d) {
+      const int dx = d % 3 - 1, dy = (d / 3) % 3 - 1, dz = d / 9 - 1;
+      const auto* nb =
+          d == 13 ? &*leaf : valid_tree.probeConstLeaf(o.offsetBy(8 * dx, 8 * dy, 8 * dz));
+      if (!nb) continue;
+      // The voxels of the neighbour within one of this leaf: all 8 along an axis where
+      // it is this leaf's, else the one next to it.
+      const int x0 = dx < 0 ? 7 : 0, x1 = dx > 0 ? 0 : 7;
+      const int y0 = dy < 0 ? 7 : 0, y1 = dy > 0 ? 0 : 7;
+      const int z0 = dz < 0 ? 7 : 0, z1 = dz > 0 ? 0 : 7;
+      for (int x = x0; x <= x1; ++x)
+        for (int y = y0; y <= y1; ++y)
+          for (int z = z0; z <= z1; ++z)
+            if (nb->isValueOn((x << 6) | (y << 3) | z))
+              near[at(x + 8 * dx, y + 8 * dy, z + 8 * dz)] = 1;
+    }
+    for (auto v = leaf->cbeginValueOn(); v; ++v) {
+      const openvdb::Index n = v.pos();
+      const int x = n >> 6, y = (n >> 3) & 7, z = n & 7;
+      bool all = true;
+      for (int d = 1; d < 27 && all; ++d)  // d = 0 is (-1, -1, -1)
+        all = near[at(x + d % 3 - 1, y + (d / 3) % 3 - 1, z + d / 9 - 1)];
+      if (all) cell_acc.setValueOn(v.getCoord());
+    }
   }
   return c;
 }

@@ -93,8 +93,8 @@ class DemUpdate {
         j.tile = DemTile::Empty(j.id, px_);
       }
       make(j);
-      if (j.dirty.empty()) return;  // nothing re-made: the store's tile stands
-      QuantizeDemTile(j.tile);      // as the row will hold it, for the parents too
+      if (j.dirty.empty()) return;       // nothing re-made: the store's tile stands
+      QuantizeDemTile(j.tile, j.dirty);  // as the row will hold it, for the parents too
       j.row = TileRow{"dem", j.id, 0, {}, {}};
       j.observed = j.tile.AnyObserved();
       if (j.observed) j.row.data = PackDemTile(j.tile);

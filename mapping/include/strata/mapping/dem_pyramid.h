@@ -73,16 +73,6 @@ Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const
 DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
                    const DemConfig& config = {});
 
-/// A rectangle of a tile's pixels (columns c0..c1, rows r0..r1, inclusive), as an update
-/// re-makes them; empty when c0 > c1.
-struct PixelRect {
-  int c0 = 0, r0 = 0, c1 = -1, r1 = -1;
-  bool empty() const { return c0 > c1 || r0 > r1; }
-  void Expand(int c, int r);
-  void Expand(const PixelRect& o);
-  static PixelRect Whole(int n) { return {0, 0, n - 1, n - 1}; }
-};
-
 /// Re-renders, as RenderTile would, the pixels of `tile` whose bilinear sample touches a
 /// map-frame cell (voxel column) inside `cells`; the other pixels are left as they are.
 /// `h` must be exact one cell around `cells` (an incremental update's surface: the

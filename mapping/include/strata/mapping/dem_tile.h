@@ -63,12 +63,24 @@ Result<std::string> EncodeDemGeoTiff(const DemTile& tile);
 /// @throw std::invalid_argument if z_m is not size x size.
 std::string EncodeDemF32(const DemTile& tile);
 
+/// A rectangle of a tile's pixels (columns c0..c1, rows r0..r1, inclusive), as an update
+/// re-makes them; empty when c0 > c1.
+struct PixelRect {
+  int c0 = 0, r0 = 0, c1 = -1, r1 = -1;
+  bool empty() const { return c0 > c1 || r0 > r1; }
+  void Expand(int c, int r);
+  void Expand(const PixelRect& o);
+  static PixelRect Whole(int n) { return {0, 0, n - 1, n - 1}; }
+};
+
 /// The precision of the store's DEM rows, far below a sounding's (5 cm) and Terrarium's
 /// step (3.9 mm): elevation to 1 mm, uncertainty to 0.01 mm, count to 1/256. Rounds an
 /// observed cell's values to it, in place; exact to the float below 8 km of height
 /// (beyond, a value may move by one step on a second call). The pyramid rounds every tile
 /// it makes, so that a tile built from the store's rows equals one built from floats.
 void QuantizeDemTile(DemTile& tile);
+/// The same over the pixels of `rect` only.
+void QuantizeDemTile(DemTile& tile, const PixelRect& rect);
 
 /// The store's row format of a DEM tile (layer "dem"): "SDT2", the size as a 4-byte
 /// little-endian integer, a coverage bitmap (bit i of byte i / 8: cell i observed, rows
