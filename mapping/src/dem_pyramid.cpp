@@ -106,7 +106,8 @@ PixelRect RenderPixels(const Heightmap& h, const SiteFrame& frame, const openvdb
   const Eigen::Vector2d ne = MercatorToEnu(frame, b.x1, b.y1);
   const Eigen::Vector2d sw = MercatorToEnu(frame, b.x0, b.y0);
   const Eigen::Vector2d se = MercatorToEnu(frame, b.x1, b.y0);
-  const double cell = h.nx ? h.cell_m : 1.0;
+  if (cells && !(h.cell_m > 0)) return done;  // no cell size: no cells to touch
+  const double cell = h.cell_m > 0 ? h.cell_m : 1.0;
   for (int r = 0; r < n; ++r) {
     const double v = (r + 0.5) / n;
     for (int c = 0; c < n; ++c) {

@@ -25,8 +25,8 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
 /// Steps per unit of the three grids in SDT2 (z_m, count, sigma_m): 1 mm, 1/256, 0.01 mm.
 constexpr double kSteps[3] = {1000.0, 256.0, 100000.0};
-/// Quantized values beyond this are not SDT2 (a float's integer part is exact below 2^24;
-/// past that, the tile is kept as floats).
+/// Quantized values beyond this are not SDT2 (kept as floats, SDT1): far past any height,
+/// and within the int64 arithmetic of the predictor.
 constexpr double kMaxSteps = 1e15;
 
 void CheckGrids(const DemTile& t, const char* what) {
@@ -111,24 +111,27 @@ inline bool ToSteps(float x, double step, int64_t& q) {
   return true;
 }
 
-/// Scratch grids of one thread, kept between tiles (a fresh 512 kB grid per tile is page
-/// faults).
+/// Scratch grids of one thread, kept between tiles of up to 512 x 512 (a fresh 512 kB grid
+/// per tile is page faults); larger tiles get their own, freed after.
 struct Scratch {
   std::vector<uint8_t> obs, out;
   std::vector<int64_t> v;
-  void Fit(size_t cells) {
-    if (obs.size() < cells) obs.resize(cells), v.resize(cells), out.resize(8 + cells * 31);
+  void Fit(size_t cells, bool packing) {
+    if (obs.size() < cells) obs.resize(cells), v.resize(cells);
+    if (packing && out.size() < 8 + cells * 31) out.resize(8 + cells * 31);
   }
 };
-thread_local Scratch scratch;
+constexpr size_t kKeptScratchCells = 512 * 512;
+thread_local Scratch kept_scratch;
 
 /// SDT2, or nothing if the tile does not fit it: an unobserved cell (z NaN) must have
 /// count 0 and sigma NaN, an observed one a finite count and sigma, and every value must
 /// be within kMaxSteps steps.
 std::optional<std::string> PackV2(const DemTile& t) {
   const size_t n = static_cast<size_t>(t.size), cells = n * n, bitmap = (cells + 7) / 8;
-  Scratch& sc = scratch;
-  sc.Fit(cells);
+  Scratch own;
+  Scratch& sc = cells <= kKeptScratchCells ? kept_scratch : own;
+  sc.Fit(cells, true);
   std::vector<uint8_t>& obs = sc.obs;
   std::vector<int64_t>& v = sc.v;
   uint8_t* const out = sc.out.data();
@@ -168,8 +171,9 @@ Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::
   const size_t n = size, cells = n * n, bitmap = (cells + 7) / 8;
   if (bytes.size() < 8 + bitmap)
     return MakeError(ErrorCode::kCorrupt, where + "truncated in its coverage bitmap");
-  Scratch& sc = scratch;
-  sc.Fit(cells);
+  Scratch own;
+  Scratch& sc = cells <= kKeptScratchCells ? kept_scratch : own;
+  sc.Fit(cells, false);
   std::vector<uint8_t>& obs = sc.obs;
   std::vector<int64_t>& v = sc.v;
   const auto* in = reinterpret_cast<const uint8_t*>(bytes.data());

@@ -88,7 +88,14 @@ class DemUpdate {
           j.error = t.error();
           return;
         }
+        if (t->size != px_) {
+          j.error = SizeError(j.id, t->size);
+          return;
+        }
         j.tile = std::move(*t);
+        // A row from before SDT2 holds floats: rounded as a new row will hold them, so
+        // that the parents see what the store will.
+        if (j.cur->data.compare(0, 4, "SDT1") == 0) QuantizeDemTile(j.tile);
       } else {
         j.tile = DemTile::Empty(j.id, px_);
       }
@@ -120,7 +127,9 @@ class DemUpdate {
       if (*cur) {
         auto u = DemTileOf(**cur);
         if (!u) return u.error();
+        if (u->size != px_) return SizeError(id, u->size);
         t = std::move(*u);
+        if ((*cur)->data.compare(0, 4, "SDT1") == 0) QuantizeDemTile(t);
       }
       it = tiles_.emplace(id, std::move(t)).first;
     }
@@ -130,6 +139,12 @@ class DemUpdate {
   std::vector<TileRow> TakeRows() { return std::move(rows_); }
 
  private:
+  Error SizeError(const TileId& id, int size) const {
+    return MakeError(ErrorCode::kCorrupt, "DEM tile " + id.ToString() + " in the store is " +
+                                              std::to_string(size) + " px, the site's are " +
+                                              std::to_string(px_));
+  }
+
   const Store& store_;
   int64_t latest_;
   int px_;

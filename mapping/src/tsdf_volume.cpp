@@ -9,6 +9,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <stdexcept>
 
@@ -16,6 +17,7 @@ namespace strata::mapping {
 namespace {
 
 using Leaf = openvdb::FloatGrid::TreeType::LeafNodeType;
+static_assert(Leaf::DIM == 8, "leaf origins are taken with & ~7");
 
 /// Leaf origin as one sortable integer: 21 bits per axis of coord >> 3, offset to be
 /// non-negative (covers +-8.4e6 voxels, 840 km at 0.1 m). Ordered like LeafLess.
@@ -341,15 +343,32 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
           const double c0 = ray.range + ray.o.dot(u);
           const Eigen::Vector3d uv = vs * u;
+          // The leaves of the voxel: looked up once per leaf the ray enters (a ray spends
+          // several voxels in each).
+          openvdb::Coord leaf_origin(std::numeric_limits<int>::max());
+          Leaf *leaf = nullptr, *wleaf = nullptr;
+          float *dv = nullptr, *wv = nullptr;  // their values, written in place
+          uint64_t leaf_key = 0;
+          // A ray's voxels are monotone along each axis, so the bounding box of those it
+          // wrote is that of the first and the last.
+          openvdb::Coord first_written, last_written;
+          bool wrote = false;
           Traverse(ray.o, u, s0, ray.s_end, vs, [&](const openvdb::Coord& ijk) {
             const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
             if (sdf < -trunc) return false;
-            Leaf* leaf = sdf_acc.probeLeaf(ijk);
+            const openvdb::Coord origin(ijk.x() & ~7, ijk.y() & ~7, ijk.z() & ~7);
+            if (origin != leaf_origin) {
+              leaf_origin = origin;
+              leaf = sdf_acc.probeLeaf(ijk);
+              wleaf = leaf ? w_acc.probeLeaf(ijk) : nullptr;
+              dv = leaf ? leaf->buffer().data() : nullptr;
+              wv = wleaf ? wleaf->buffer().data() : nullptr;
+              leaf_key = LeafKey(ijk);
+            }
             if (!leaf) return true;  // carve band over unmapped space
-            Leaf* wleaf = w_acc.probeLeaf(ijk);
             const openvdb::Index off = Leaf::coordToOffset(ijk);
             const bool on = leaf->isValueOn(off);
-            const float D = leaf->getValue(off), W = on ? wleaf->getValue(off) : 0.0f;
+            const float D = dv[off], W = on ? wv[off] : 0.0f;
             if (sdf <= trunc) {
               float W_old = W;
               if (measured && W > 0 && D < 0 && sdf > carve_inside) {
@@ -359,28 +378,33 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               }
               // Weighted running average, weight capped (Curless & Levoy 1996).
               const float d = static_cast<float>(sdf), w_new = W_old + w;
-              leaf->setValueOn(off, W_old > 0 ? (W_old * D + w * d) / w_new : d);
-              wleaf->setValueOn(off, std::min(w_new, w_max));
+              dv[off] = W_old > 0 ? (W_old * D + w * d) / w_new : d;
+              wv[off] = std::min(w_new, w_max);
+              leaf->setActiveState(off, true);
+              wleaf->setActiveState(off, true);
               ++n_surface;
             } else if (on && W > 0 && D <= 0) {
               // Free space through a voxel held solid: erode it.
               const float w_left = W * keep - erosion * w;
               ++n_carved;
               if (w_left <= 0) {
-                leaf->setValueOff(off, ftrunc);
-                wleaf->setValueOff(off, 0.0f);
+                dv[off] = ftrunc, wv[off] = 0.0f;
+                leaf->setActiveState(off, false);
+                wleaf->setActiveState(off, false);
                 ++n_removed;
               } else {
-                wleaf->setValueOn(off, w_left);
+                wv[off] = w_left;
+                wleaf->setActiveState(off, true);
               }
             } else {
               return true;
             }
-            const uint64_t key = LeafKey(ijk);
-            if (key != last) leaves.push_back(last = key);
-            bbox.expand(ijk);
+            if (leaf_key != last) leaves.push_back(last = leaf_key);
+            if (!wrote) first_written = ijk, wrote = true;
+            last_written = ijk;
             return true;
           });
+          if (wrote) bbox.expand(first_written), bbox.expand(last_written);
         };
         march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w, true);
         ++n_rays;

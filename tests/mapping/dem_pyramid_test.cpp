@@ -140,6 +140,30 @@ TEST(DemPyramid, RePaintingTheChangedCellsOfATileEqualsRenderingItWhole) {
   // About the changed 2.1 m x 3.1 m in cells of 6.3 cm at this latitude.
   EXPECT_GT(remade, 1200);
   EXPECT_GT(kept, 256 * 256 / 2);
+  // And every pixel whose sample lies among the changed cells was re-made: its centre in
+  // the map frame, from the tile's corners as RenderTile takes them.
+  const MercatorRect tb = TileBounds(id);
+  const auto enu = [&](double x, double y) {
+    double lon = 0, lat = 0;
+    MercatorToLonLat(x, y, lon, lat);
+    return frame.ToEnu({lat, lon, 0.0});
+  };
+  const Eigen::Vector3d nw = enu(tb.x0, tb.y1), ne = enu(tb.x1, tb.y1);
+  const Eigen::Vector3d sw = enu(tb.x0, tb.y0), se = enu(tb.x1, tb.y0);
+  int inside = 0;
+  for (int r = 0; r < 256; ++r) {
+    for (int c = 0; c < 256; ++c) {
+      const double u = (c + 0.5) / 256, w = (r + 0.5) / 256;
+      const Eigen::Vector3d p = (1 - w) * ((1 - u) * nw + u * ne) + w * ((1 - u) * sw + u * se);
+      const double fi = std::floor(p.x() / 0.1), fj = std::floor(p.y() / 0.1);
+      if (fi < changed.min().x() || fi + 1 > changed.max().x() || fj < changed.min().y() ||
+          fj + 1 > changed.max().y())
+        continue;
+      ++inside;
+      EXPECT_NE(stale.z_m[static_cast<size_t>(r) * 256 + c], 99.0f) << c << "," << r;
+    }
+  }
+  EXPECT_GT(inside, 1000);
 }
 
 TEST(DemPyramid, DownsampleIntoPatchesTheQuarterOfAChangedChild) {

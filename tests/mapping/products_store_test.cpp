@@ -128,6 +128,45 @@ TEST_F(ProductsStoreTest, IncrementalRowsEqualAFullRebuildAtEveryVersion) {
   EXPECT_TRUE(r.ok) << r.problem;
 }
 
+TEST_F(ProductsStoreTest, AStoredTileOfAnotherSizeIsAnErrorNotACrash) {
+  auto store = CreateSqliteStore(dir_.string(), site_);
+  ASSERT_TRUE(store.ok()) << store.error().message;
+  TsdfVolume volume(site_.tsdf);
+  const Eigen::Vector3d o(0, 0, 4);
+  const auto pts = Patch(o, -1, 4.0);
+  volume.IntegrateRays({{o, &pts, 1.0f}});
+  volume.IntegrateRays({{o, &pts, 1.0f}});
+  const ChangeSet changes = volume.TakeChanges();
+  auto rows = UpdateProducts(volume, changes, frame_, **store);
+  ASSERT_TRUE(rows.ok()) << rows.error().message;
+  // Version 1's native tile at the origin replaced by a 64 px one (a damaged row, or a
+  // store written with another tile size).
+  double mx = 0, my = 0;
+  LonLatToMercator(site_.origin_lon_deg, site_.origin_lat_deg, mx, my);
+  const TileId at_origin = TileAt(mx, my, NativeZoom(site_.origin_lat_deg, site_.tsdf.voxel_m));
+  DemTile small = DemTile::Empty(at_origin, 64);
+  small.z_m[0] = -1, small.count[0] = 2, small.sigma_m[0] = 0.03f;
+  bool replaced = false;
+  for (auto& r : *rows) {
+    if (r.layer != "dem" || !(r.id == at_origin)) continue;
+    r.data = PackDemTile(small);
+    r.hash = Sha256(r.data.data(), r.data.size());
+    replaced = true;
+  }
+  ASSERT_TRUE(replaced);
+  VersionRecord v;
+  v.log_sha256 = std::string(64, 'a');
+  ASSERT_TRUE((*store)->Commit(v, volume, changes, *rows).ok());
+  // The next version over the same ground: an error naming the tile, no exception.
+  volume.IntegrateRays({{o, &pts, 1.0f}});
+  const ChangeSet again = volume.TakeChanges();
+  auto next = UpdateProducts(volume, again, frame_, **store);
+  ASSERT_FALSE(next.ok());
+  EXPECT_EQ(next.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(next.error().message.find(at_origin.ToString()), std::string::npos)
+      << next.error().message;
+}
+
 TEST_F(ProductsStoreTest, ATamperedTileRowFailsVerification) {
   {
     auto store = CreateSqliteStore(dir_.string(), site_);
