@@ -255,11 +255,13 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     auto& out = needed.local();
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const Ray& ray = rays[i];
-      // A beam's sub-rays share most of their leaves: dedupe them per beam first.
+      // A beam's sub-rays share most of their leaves (a handful per beam): each is kept
+      // once per beam, by a look through the beam's few (a sort per beam cost more).
       const size_t start = out.size();
       const auto add = [&](const openvdb::Coord& leaf) {
         const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
-        if (out.size() == start || out.back() != key) out.push_back(key);
+        if (out.size() > start && out.back() == key) return true;
+        if (std::find(out.begin() + start, out.end(), key) == out.end()) out.push_back(key);
         return true;
       };
       Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
@@ -267,8 +269,6 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
           Traverse(ray.o, d, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
         });
-        std::sort(out.begin() + start, out.end());
-        out.erase(std::unique(out.begin() + start, out.end()), out.end());
       }
     }
   });

@@ -329,11 +329,18 @@ TEST_F(LiveServer, WsIngestStreamsFramesAndKeepsWhatIsValid) {
   ASSERT_EQ(done["versions"].size(), 1u) << done;
   EXPECT_EQ(done["versions"][0], versions_ + 1);
   EXPECT_EQ(ws.ReceiveError(), websocket::error::closed);
-  // Subscribers heard of it.
+  // Subscribers heard of it: the version, or, where the subscriber (which read nothing
+  // while the log streamed) fell more than its queue behind on poses, a resync to it
+  // (DESIGN.md section 8). An earlier resync, to the version before, may come first.
   json m = sub.Receive();
-  while (m["type"] == "pose") m = sub.Receive();
-  EXPECT_EQ(m["type"], "version") << m;
-  EXPECT_EQ(m["id"], versions_ + 1);
+  while (m["type"] == "pose" || (m["type"] == "resync" && m["version"] < versions_ + 1))
+    m = sub.Receive();
+  if (m["type"] == "resync") {
+    EXPECT_EQ(m["version"], versions_ + 1) << m;
+  } else {
+    EXPECT_EQ(m["type"], "version") << m;
+    EXPECT_EQ(m["id"], versions_ + 1);
+  }
 }
 
 }  // namespace
