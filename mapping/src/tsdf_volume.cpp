@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -18,6 +19,8 @@ namespace {
 
 using Leaf = openvdb::FloatGrid::TreeType::LeafNodeType;
 static_assert(Leaf::DIM == 8, "leaf origins are taken with & ~7");
+/// Beam sub-rays go out to this many voxels from the axis (a footprint of 129 x 129 voxels).
+constexpr int kMaxSubrayIndex = 64;
 
 /// Leaf origin as one sortable integer: 21 bits per axis of coord >> 3, offset to be
 /// non-negative (covers +-8.4e6 voxels, 840 km at 0.1 m). Ordered like LeafLess.
@@ -238,12 +241,18 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     e1 = e1.norm() > 0.1 ? e1.normalized() : ray.u.unitOrthogonal();
     const Eigen::Vector3d e2 = ray.u.cross(e1);
     const double k = -std::log(2.0) / (hw * hw) / (r * r);
-    for (int a = -k_max; a <= k_max; ++a) {
-      for (int b = -k_max; b <= k_max; ++b) {
+    // The pattern exp(k rho^2) (tan^2(angle) = rho^2 / r^2) is separable over the lattice:
+    // exp(k (a vs)^2) exp(k (b vs)^2), a table of 2 k_max + 1 per beam instead of an exp
+    // per sub-ray.
+    std::array<double, 2 * kMaxSubrayIndex + 1> g;
+    const int kk = std::min(k_max, kMaxSubrayIndex);
+    for (int a = -kk; a <= kk; ++a) g[a + kk] = std::exp(k * (a * vs) * (a * vs));
+    for (int a = -kk; a <= kk; ++a) {
+      for (int b = -kk; b <= kk; ++b) {
         const double rho2 = (a * a + b * b) * vs * vs;
         if ((a == 0 && b == 0) || rho2 > radius * radius) continue;
         const Eigen::Vector3d d = (ray.u + (a * vs / r) * e1 + (b * vs / r) * e2).normalized();
-        f(d, ray.w * static_cast<float>(std::exp(k * rho2)));  // tan^2(angle) = rho2 / r^2
+        f(d, ray.w * static_cast<float>(g[a + kk] * g[b + kk]));
       }
     }
   };
