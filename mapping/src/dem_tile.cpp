@@ -102,22 +102,6 @@ Result<void> CheckTile(const DemTile& tile, bool all) {
 
 }  // namespace
 
-DemTile DemTile::Empty(TileId id, int size) {
-  if (size <= 0) throw std::invalid_argument("DemTile::Empty: size must be positive");
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  DemTile t;
-  t.id = id;
-  t.size = size;
-  t.z_m.assign(Cells(size), nan);
-  t.count.assign(Cells(size), 0.0f);
-  t.sigma_m.assign(Cells(size), nan);
-  return t;
-}
-
-bool DemTile::AnyObserved() const {
-  return std::any_of(z_m.begin(), z_m.end(), [](float z) { return !std::isnan(z); });
-}
-
 void TerrariumEncode(double h_m, uint8_t rgb[3]) {
   if (std::isnan(h_m)) h_m = 0;
   Split24(Clamp24((h_m + 32768.0) * 256.0), rgb);

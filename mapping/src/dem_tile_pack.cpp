@@ -1,6 +1,7 @@
-// The store's row formats of a DEM tile (dem_tile.h PackDemTile): SDT2, quantized and
-// predicted, which every tile the pipeline makes fits; SDT1, the three grids as float32
-// byte planes deflated, for any other tile (and read from stores written before SDT2).
+// A DEM tile's grids and the store's row formats of them (dem_tile.h PackDemTile): SDT2,
+// quantized and predicted, which every tile the pipeline makes fits; SDT1, the three
+// grids as float32 byte planes deflated, for any other tile (and read from stores written
+// before SDT2). Needs only zlib, so the fuzz build compiles it alone (tests/fuzz).
 #include <zlib.h>
 
 #include <algorithm>
@@ -215,6 +216,22 @@ Result<DemTile> UnpackV2(const TileId& id, const std::string& bytes, const std::
 }
 
 }  // namespace
+
+DemTile DemTile::Empty(TileId id, int size) {
+  if (size <= 0) throw std::invalid_argument("DemTile::Empty: size must be positive");
+  const size_t cells = static_cast<size_t>(size) * static_cast<size_t>(size);
+  DemTile t;
+  t.id = id;
+  t.size = size;
+  t.z_m.assign(cells, kNaN);
+  t.count.assign(cells, 0.0f);
+  t.sigma_m.assign(cells, kNaN);
+  return t;
+}
+
+bool DemTile::AnyObserved() const {
+  return std::any_of(z_m.begin(), z_m.end(), [](float z) { return !std::isnan(z); });
+}
 
 void QuantizeDemTile(DemTile& t, const PixelRect& rect) {
   std::vector<float>* grids[3] = {&t.z_m, &t.count, &t.sigma_m};

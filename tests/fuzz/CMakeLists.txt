@@ -17,3 +17,9 @@ target_link_options(fuzz_subscribe PRIVATE -fsanitize=fuzzer)
 add_executable(fuzz_tile_coords tile_coords_fuzz.cpp)
 target_link_libraries(fuzz_tile_coords PRIVATE strata::server_core)
 target_link_options(fuzz_tile_coords PRIVATE -fsanitize=fuzzer)
+
+# The store's DEM row decoder: its one source file (zlib only) and the tile math.
+add_executable(fuzz_dem_row dem_row_fuzz.cpp ${PROJECT_SOURCE_DIR}/mapping/src/dem_tile_pack.cpp)
+target_include_directories(fuzz_dem_row PRIVATE ${PROJECT_SOURCE_DIR}/mapping/include)
+target_link_libraries(fuzz_dem_row PRIVATE strata::base strata::tiles ZLIB::ZLIB)
+target_link_options(fuzz_dem_row PRIVATE -fsanitize=fuzzer)

@@ -2,7 +2,7 @@
 # Runs every libFuzzer target for SECONDS each (default 30) from its seed corpus.
 #   tests/fuzz/run.sh [SECONDS]
 # Targets: every fuzz_* of tests/fuzz/CMakeLists.txt (log_reader, request_target,
-# subscribe, tile_coords), each with its seeds in tests/fuzz/corpus/<name>/.
+# subscribe, tile_coords, dem_row), each with its seeds in tests/fuzz/corpus/<name>/.
 # Builds the "fuzz" preset (clang-14, only the libraries under test) first.
 # New inputs go to a scratch corpus; crashes are written to build/fuzz/artifacts/ and
 # make this script fail: add each one to the seed corpus and a regression test.
