@@ -297,17 +297,15 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
     // The children each parent is made from, looked up before the parallel part (Get
     // reads the store).
     std::vector<DemJob> pjobs;
-    std::vector<std::array<const DemTile*, 4>> children;
+    std::vector<std::array<const DemTile*, 4>> children;                          // by job
+    std::vector<const std::vector<std::pair<int, PixelRect>>*> changed_children;  // by job
     for (const auto& [p, quads] : parents) {
       DemJob j;
       j.id = p;
       std::array<const DemTile*, 4> ch{};
-      const PixelRect full = PixelRect::Whole(px);
-      int whole_quads = 0;
-      for (const auto& [q, dirty] : quads)
-        if (dirty.c0 == 0 && dirty.r0 == 0 && dirty.c1 == full.c1 && dirty.r1 == full.r1)
-          ++whole_quads;
-      j.whole = z < old_min || whole_quads == 4;
+      j.whole = z < old_min || std::count_if(quads.begin(), quads.end(), [&](const auto& q) {
+                                 return q.second == PixelRect::Whole(px);
+                               }) == 4;
       for (int k = 0; k < 4; ++k) {
         if (!j.whole &&
             std::none_of(quads.begin(), quads.end(), [&](const auto& q) { return q.first == k; }))
@@ -318,10 +316,9 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
       }
       pjobs.push_back(std::move(j));
       children.push_back(ch);
+      changed_children.push_back(&quads);
     }
     const DemTile none = DemTile::Empty({}, px);
-    std::map<TileId, const std::vector<std::pair<int, PixelRect>>*> quads_of;
-    for (const auto& [p, quads] : parents) quads_of[p] = &quads;
     auto pran = update.Run(pjobs, [&](DemJob& j) {
       const size_t i = static_cast<size_t>(&j - pjobs.data());
       const auto& ch = children[i];
@@ -331,7 +328,7 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
         j.dirty = PixelRect::Whole(px);
         return;
       }
-      for (const auto& [q, dirty] : *quads_of.at(j.id))  // an absent child: nothing observed
+      for (const auto& [q, dirty] : *changed_children[i])  // an absent child: nothing observed
         j.dirty.Expand(DownsampleInto(ch[q] ? *ch[q] : none, q, dirty, j.tile));
     });
     if (!pran) return pran.error();

@@ -71,6 +71,7 @@ struct PixelRect {
   void Expand(int c, int r);
   void Expand(const PixelRect& o);
   static PixelRect Whole(int n) { return {0, 0, n - 1, n - 1}; }
+  bool operator==(const PixelRect&) const = default;
 };
 
 /// The precision of the store's DEM rows, far below a sounding's (5 cm) and Terrarium's
