@@ -88,10 +88,10 @@ void QuantizeDemTile(DemTile& tile, const PixelRect& rect);
 /// from the north), then for the grids z_m, count and sigma_m in turn, over the observed
 /// cells in raster order, each value in QuantizeDemTile's steps minus its prediction
 /// (left + up - up-left where all three are observed, else left, else up, else the previous
-/// observed value), zigzag-varint coded: 3.6 bytes a cell on the bejanca survey, a third of
-/// the float grids, in about a millisecond. A tile that does not fit (an unobserved cell
-/// with a count or a sigma, an observed one without, a value out of range) is kept
-/// exactly as "SDT1": the three grids as little-endian float32 byte planes, deflated, as
+/// observed value), zigzag-varint coded: 3.2 bytes a cell for a whole bejanca tile (212 kB,
+/// BENCHMARKS.md), a quarter of the float grids, in about a millisecond. A tile that does not fit
+/// (an unobserved cell with a count or a sigma, an observed one without, a value out of range) is
+/// kept exactly as "SDT1": the three grids as little-endian float32 byte planes, deflated, as
 /// stores before SDT2 hold them. Deterministic: the same tile, the same bytes; a
 /// quantized tile round-trips bit for bit.
 /// @throw std::invalid_argument if the grids are not size x size (size 1..4096).
