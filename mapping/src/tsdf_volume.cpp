@@ -3,6 +3,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
+#include <tbb/task_group.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -45,6 +46,26 @@ openvdb::Coord LeafOriginOfKey(uint64_t key) {
   };
   return {axis(key >> 42), axis(key >> 21), axis(key)};
 }
+
+/// A direct-mapped cache of recently seen keys: Insert(key) is false if the key is in it
+/// (seen recently: certainly a duplicate), else remembers it and is true. Used to keep
+/// duplicates out of key lists that are sorted and made unique afterwards; a key it
+/// forgets is only pushed twice.
+class RecentKeys {
+ public:
+  RecentKeys() { slots_.fill(kEmpty); }
+  bool Insert(uint64_t key) {
+    uint64_t& slot = slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)];
+    if (slot == key) return false;
+    slot = key;
+    return true;
+  }
+
+ private:
+  static constexpr int kBits = 12;
+  static constexpr uint64_t kEmpty = ~uint64_t{0};  // never a LeafKey (63 bits used)
+  std::array<uint64_t, size_t{1} << kBits> slots_;
+};
 
 bool LeafLess(const openvdb::Coord& a, const openvdb::Coord& b) {
   if (a.x() != b.x()) return a.x() < b.x();
@@ -209,23 +230,49 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   }
   const int tile_leaves =
       static_cast<int>(std::ceil((band + 2 * trunc + max_radius) / (Leaf::DIM * vs))) + 1;
-  std::vector<Ray> rays;
+  // Built in parallel, one slot per point; a point that gives no ray (not finite, or
+  // closer than a voxel) leaves its slot with tx = kNoTile, skipped below.
+  constexpr int kNoTile = std::numeric_limits<int>::min();
+  std::vector<size_t> first_ray(scans.size() + 1, 0);
+  for (size_t i = 0; i < scans.size(); ++i) {
+    first_ray[i + 1] = first_ray[i] + (scans[i].points_map ? scans[i].points_map->size() : 0);
+  }
+  std::vector<Ray> rays(first_ray.back());
   const auto tile = [&](double x) {
     return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
   };
-  for (const ScanView& scan : scans) {
-    if (!scan.points_map) continue;
-    const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
-    for (const auto& pf : *scan.points_map) {
-      const Eigen::Vector3d p = pf.cast<double>();
-      const double r = (p - scan.origin_map).norm();
-      if (!p.allFinite() || !(r > vs)) continue;
-      rays.push_back({scan.origin_map, (p - scan.origin_map) / r, r,
-                      std::max(0.0, r - trunc - band), std::max(0.0, r - trunc), r + trunc,
-                      scan.weight, half_width, tile(p.x()), tile(p.y())});
+  std::atomic<size_t> valid_rays{0};
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 8), [&](const auto& range) {
+    size_t valid = 0;
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const ScanView& scan = scans[i];
+      if (!scan.points_map) continue;
+      const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+      Ray* out = rays.data() + first_ray[i];
+      for (const auto& pf : *scan.points_map) {
+        Ray& ray = *out++;
+        const Eigen::Vector3d p = pf.cast<double>();
+        const double r = (p - scan.origin_map).norm();
+        if (!p.allFinite() || !(r > vs)) {
+          ray.tx = kNoTile;
+          continue;
+        }
+        ray = {scan.origin_map,
+               (p - scan.origin_map) / r,
+               r,
+               std::max(0.0, r - trunc - band),
+               std::max(0.0, r - trunc),
+               r + trunc,
+               scan.weight,
+               half_width,
+               tile(p.x()),
+               tile(p.y())};
+        ++valid;
+      }
     }
-  }
-  if (rays.empty()) return stats;
+    valid_rays += valid;
+  });
+  if (valid_rays == 0) return stats;
   // Beam model: sub-rays on a square lattice of one voxel spacing across the beam at the
   // range, out to the -3 dB footprint radius r tan(half width), weighted by the Gaussian
   // beam pattern; f(direction, weight) for each (the axis excluded).
@@ -257,22 +304,22 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     }
   };
 
-  // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution),
-  //    created serially (the only topology change).
+  // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution).
   tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
+  tbb::enumerable_thread_specific<RecentKeys> needed_recent;
   tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 512), [&](const auto& range) {
     auto& out = needed.local();
+    auto& recent = needed_recent.local();
+    // Neighbouring rays (and a beam's sub-rays) share most of their leaves: a key seen
+    // recently is not pushed again, which keeps the lists short.
+    const auto add = [&](const openvdb::Coord& leaf) {
+      const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
+      if (recent.Insert(key)) out.push_back(key);
+      return true;
+    };
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const Ray& ray = rays[i];
-      // A beam's sub-rays share most of their leaves (a handful per beam): each is kept
-      // once per beam, by a look through the beam's few (a sort per beam cost more).
-      const size_t start = out.size();
-      const auto add = [&](const openvdb::Coord& leaf) {
-        const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
-        if (out.size() > start && out.back() == key) return true;
-        if (std::find(out.begin() + start, out.end(), key) == out.end()) out.push_back(key);
-        return true;
-      };
+      if (ray.tx == kNoTile) continue;
       Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
       if (ray.half_width > 0) {
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
@@ -281,45 +328,68 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       }
     }
   });
-  std::vector<uint64_t> leaf_keys;
-  for (auto& v : needed) leaf_keys.insert(leaf_keys.end(), v.begin(), v.end());
-  tbb::parallel_sort(leaf_keys.begin(), leaf_keys.end());
-  leaf_keys.erase(std::unique(leaf_keys.begin(), leaf_keys.end()), leaf_keys.end());
-  for (uint64_t key : leaf_keys) {
-    const openvdb::Coord origin = LeafOriginOfKey(key);
-    sdf_->tree().touchLeaf(origin);
-    weight_->tree().touchLeaf(origin);
-  }
+  // The leaves are made on this thread while the others sort the rays by tile (below):
+  // making them is the only topology change, and allocating on this thread was faster
+  // than from several. The keys need no sort: a leaf that exists is only looked up.
+  const auto make_leaves = [&] {
+    for (const auto& keys : needed) {
+      for (uint64_t key : keys) {
+        const openvdb::Coord origin = LeafOriginOfKey(key);
+        sdf_->tree().touchLeaf(origin);
+        weight_->tree().touchLeaf(origin);
+      }
+    }
+  };
 
-  // 2. Rays by tile (stable: batch order within a tile), tiles by colour (tx mod 3,
+  // 2. Rays by tile (batch order within a tile), tiles by colour (tx mod 3,
   //    ty mod 3). Tiles of one colour are 3 tiles apart, so their rays never write the
   //    same leaf: each colour's tiles run in parallel, the colours one after another.
   //    The order of updates is fixed by the data, so the result does not depend on the
   //    number of threads.
-  std::vector<uint32_t> order(rays.size());
-  std::iota(order.begin(), order.end(), 0u);
-  std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
-    return rays[a].tx != rays[b].tx ? rays[a].tx < rays[b].tx : rays[a].ty < rays[b].ty;
-  });
+  struct Item {
+    uint64_t tile;  // (tx, ty), each offset to unsigned
+    uint32_t ray;
+    bool operator<(const Item& o) const { return tile != o.tile ? tile < o.tile : ray < o.ray; }
+  };
   struct Tile {
     size_t begin, end;
     int color;
   };
+  std::vector<Item> order(rays.size());
   std::vector<Tile> tiles;
-  for (size_t i = 0; i < order.size();) {
-    size_t j = i;
-    const Ray& first = rays[order[i]];
-    while (j < order.size() && rays[order[j]].tx == first.tx && rays[order[j]].ty == first.ty) ++j;
-    const int cx = ((first.tx % 3) + 3) % 3, cy = ((first.ty % 3) + 3) % 3;
-    tiles.push_back({i, j, cx * 3 + cy});
-    i = j;
-  }
+  const auto make_order = [&] {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 4096), [&](const auto& range) {
+      for (size_t i = range.begin(); i != range.end(); ++i) {
+        const Ray& ray = rays[i];
+        const uint64_t key = ray.tx == kNoTile
+                                 ? ~uint64_t{0}
+                                 : uint64_t{static_cast<uint32_t>(ray.tx) ^ 0x80000000u} << 32 |
+                                       (static_cast<uint32_t>(ray.ty) ^ 0x80000000u);
+        order[i] = {key, static_cast<uint32_t>(i)};
+      }
+    });
+    tbb::parallel_sort(order.begin(), order.end());
+    order.resize(valid_rays);  // the skipped slots sort last
+    for (size_t i = 0; i < order.size();) {
+      size_t j = i;
+      while (j < order.size() && order[j].tile == order[i].tile) ++j;
+      const Ray& first = rays[order[i].ray];
+      const int cx = ((first.tx % 3) + 3) % 3, cy = ((first.ty % 3) + 3) % 3;
+      tiles.push_back({i, j, cx * 3 + cy});
+      i = j;
+    }
+  };
+  tbb::task_group group;
+  group.run(make_order);
+  make_leaves();
+  group.wait();
 
   const float w_max = config_.w_max, erosion = config_.carve_erosion, keep = config_.carve_keep;
   const float ftrunc = static_cast<float>(trunc);
   const double carve_inside = config_.carve_inside_m;
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
+  tbb::enumerable_thread_specific<RecentKeys> touched_recent, warmed_recent;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
   for (int color = 0; color < 9; ++color) {
     std::vector<size_t> mine;
@@ -331,10 +401,12 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       auto sdf_acc = sdf_->getAccessor();
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
+      auto& recent = touched_recent.local();
+      auto& warmed = warmed_recent.local();
       auto& bbox = touched_bbox.local();
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
-        const Ray& ray = rays[order[k]];
+        const Ray& ray = rays[order[k].ray];
         uint64_t last = ~0ull;
         // The carve band only matters where it crosses mapped leaves: look at leaf
         // resolution first and march voxels only if there are some.
@@ -373,21 +445,31 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               dv = leaf ? leaf->buffer().data() : nullptr;
               wv = wleaf ? wleaf->buffer().data() : nullptr;
               leaf_key = LeafKey(ijk);
+              // Waiting for the leaf buffers' cache lines is most of the march's time: on a
+              // thread's first visit of a leaf, ask for all of them at once (a band covers
+              // most of the leaf, and the rays after this one will need the rest).
+              if (leaf && wleaf && warmed.Insert(leaf_key)) {
+                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
+                  __builtin_prefetch(dv + i, 1);
+                  __builtin_prefetch(wv + i, 1);
+                }
+              }
             }
             if (!leaf) return true;  // carve band over unmapped space
             const openvdb::Index off = Leaf::coordToOffset(ijk);
             const bool on = leaf->isValueOn(off);
-            const float D = dv[off], W = on ? wv[off] : 0.0f;
+            // Loaded and selected without branches: whether a voxel is on is as good as
+            // random along a ray, and a mispredicted branch costs more than the work.
+            const float D = dv[off], W_stored = wv[off], W = on ? W_stored : 0.0f;
             if (sdf <= trunc) {
-              float W_old = W;
-              if (measured && W > 0 && D < 0 && sdf > carve_inside) {
-                // Held solid, measured well in front of the surface: erode, then average.
-                W_old = std::max(0.0f, W * keep - erosion * w);
-                ++n_carved;
-              }
+              // Held solid, measured well in front of the surface: erode, then average.
+              const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
+              const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
+              n_carved += erode;
               // Weighted running average, weight capped (Curless & Levoy 1996).
               const float d = static_cast<float>(sdf), w_new = W_old + w;
-              dv[off] = W_old > 0 ? (W_old * D + w * d) / w_new : d;
+              const float avg = (W_old * D + w * d) / w_new;
+              dv[off] = W_old > 0 ? avg : d;
               wv[off] = std::min(w_new, w_max);
               leaf->setActiveState(off, true);
               wleaf->setActiveState(off, true);
@@ -408,7 +490,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             } else {
               return true;
             }
-            if (leaf_key != last) leaves.push_back(last = leaf_key);
+            if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
             if (!wrote) first_written = ijk, wrote = true;
             last_written = ijk;
             return true;
