@@ -2,8 +2,7 @@
 // priors and the sparse solve.
 #include "strata/ingest/slam.h"
 
-#include <pcl/kdtree/kdtree_flann.h>
-#include <pcl/point_types.h>
+#include <tbb/parallel_for.h>
 
 #include <Eigen/Dense>
 #include <Eigen/Sparse>
@@ -37,78 +36,130 @@ struct Nodes {
   }
 };
 
-/// `x` moved by the node update `d` of node with centre `c`, weighted by `u`.
-Eigen::Vector3d Moved(const Vec6& d, const Eigen::Vector3d& c, const Eigen::Vector3d& x) {
-  const Eigen::Vector3d w = d.head<3>();
-  const double angle = w.norm();
-  const Eigen::Matrix3d R = angle > 0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix()
-                                      : Eigen::Matrix3d::Identity();
-  return R * (x - c) + c + d.tail<3>();
-}
+/// A node update d = [w v] about the node's centre c: x -> R(w) (x - c) + c + v.
+struct Motion {
+  Eigen::Matrix3d R;
+  Eigen::Vector3d c, v;
+  Motion(const Vec6& d, const Eigen::Vector3d& centre) : c(centre), v(d.tail<3>()) {
+    const Eigen::Vector3d w = d.head<3>();
+    const double angle = w.norm();
+    R = angle > 0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix()
+                  : Eigen::Matrix3d::Identity();
+  }
+  Eigen::Vector3d operator()(const Eigen::Vector3d& x) const { return R * (x - c) + c + v; }
+};
 
-/// `x` at `time` under the node updates `delta` (interpolated between its two nodes).
-Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Vec6>& delta, double time,
+/// `x` at `time` under the node motions (interpolated between its two nodes).
+Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Motion>& motion, double time,
                       const Eigen::Vector3d& x) {
   int a, b;
   double ua, ub;
   nodes.Weights(time, a, ua, b, ub);
-  return ua * Moved(delta[a], nodes.c[a], x) + ub * Moved(delta[b], nodes.c[b], x);
+  return ua * motion[a](x) + ub * motion[b](x);
 }
 
+/// The soundings of one pass, with a hash grid of cells of `cell` metres for the
+/// neighbour searches (a kd-tree per query was most of the run time: FLANN opens an
+/// OpenMP region for each one). The searches reach at most one cell from the query, so
+/// `cell` is at least the correspondence distance and the normal radius.
 struct PassCloud {
   std::vector<Eigen::Vector3d> p;
   std::vector<double> t;
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
-  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
   Eigen::AlignedBox3d box;
-  std::vector<int8_t> normal_state;  // 0 not computed, 1 ok, -1 not planar
+  std::vector<int8_t> normal_state;  // 1 ok, -1 not planar (computed once, in Normals())
   std::vector<Eigen::Vector3d> normal;
 
-  void Rebuild() {
-    cloud.reset(new pcl::PointCloud<pcl::PointXYZ>);
-    cloud->reserve(p.size());
+  double cell = 1;
+  std::unordered_map<uint64_t, std::pair<uint32_t, uint32_t>> cells;  // key -> [begin, end)
+  std::vector<uint32_t> sorted;                                       // point indices by cell
+
+  static uint64_t Key(int64_t x, int64_t y, int64_t z) {
+    const auto part = [](int64_t v) { return static_cast<uint64_t>(v + (1 << 20)) & 0x1fffff; };
+    return part(x) << 42 | part(y) << 21 | part(z);
+  }
+  Eigen::Vector3i CellOf(const Eigen::Vector3d& x) const {
+    return (x / cell).array().floor().cast<int>();
+  }
+
+  void Rebuild(double cell_m) {
+    cell = cell_m;
     box.setEmpty();
-    for (const auto& x : p) {
-      cloud->push_back(pcl::PointXYZ(static_cast<float>(x.x()), static_cast<float>(x.y()),
-                                     static_cast<float>(x.z())));
-      box.extend(x);
+    std::vector<std::pair<uint64_t, uint32_t>> keyed(p.size());
+    for (size_t i = 0; i < p.size(); ++i) {
+      box.extend(p[i]);
+      const Eigen::Vector3i c = CellOf(p[i]);
+      keyed[i] = {Key(c.x(), c.y(), c.z()), static_cast<uint32_t>(i)};
     }
-    tree.setInputCloud(cloud);
-    // Normals are kept from the first iteration: the corrections hardly turn a pass.
-    if (normal_state.empty()) {
-      normal_state.assign(p.size(), 0);
-      normal.resize(p.size());
+    std::sort(keyed.begin(), keyed.end());
+    sorted.resize(p.size());
+    cells.clear();
+    cells.reserve(p.size() / 4 + 1);
+    for (size_t i = 0; i < keyed.size();) {
+      size_t j = i;
+      while (j < keyed.size() && keyed[j].first == keyed[i].first) sorted[j] = keyed[j].second, ++j;
+      cells.emplace(keyed[i].first,
+                    std::make_pair(static_cast<uint32_t>(i), static_cast<uint32_t>(j)));
+      i = j;
     }
   }
 
-  /// The normal at point `i` from its `k` neighbours; false where they are not planar.
-  bool Normal(int i, int k, double radius, Eigen::Vector3d& n) {
-    if (normal_state[i] == 0) {
-      std::vector<int> idx;
-      std::vector<float> d2;
-      normal_state[i] = -1;
-      if (tree.nearestKSearch((*cloud)[i], k, idx, d2) >= 5) {
-        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-        int m = 0;
-        for (size_t j = 0; j < idx.size(); ++j)
-          if (d2[j] <= radius * radius) mean += p[idx[j]], ++m;
-        if (m >= 5) {
-          mean /= m;
-          Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-          for (size_t j = 0; j < idx.size(); ++j)
-            if (d2[j] <= radius * radius)
-              cov += (p[idx[j]] - mean) * (p[idx[j]] - mean).transpose();
-          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov / m);
-          const Eigen::Vector3d ev = es.eigenvalues();
-          if (ev(0) < 0.1 * ev(1)) {
-            normal[i] = es.eigenvectors().col(0);
-            normal_state[i] = 1;
+  /// Calls f(index, squared distance) for every point in the 27 cells around `x`.
+  template <class F>
+  void ForNear(const Eigen::Vector3d& x, F&& f) const {
+    const Eigen::Vector3i c = CellOf(x);
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = cells.find(Key(c.x() + dx, c.y() + dy, c.z() + dz));
+          if (it == cells.end()) continue;
+          for (uint32_t k = it->second.first; k < it->second.second; ++k) {
+            const uint32_t i = sorted[k];
+            f(i, (p[i] - x).squaredNorm());
           }
         }
+  }
+
+  /// The nearest point to `x` within sqrt(max_d2), or -1.
+  int Nearest(const Eigen::Vector3d& x, double max_d2) const {
+    int best = -1;
+    double best_d2 = max_d2;
+    ForNear(x, [&](uint32_t i, double d2) {
+      if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && static_cast<int>(i) < best))
+        best_d2 = d2, best = static_cast<int>(i);
+    });
+    return best;
+  }
+
+  /// The normal of every point from its `k` nearest neighbours within `radius` (at least
+  /// 5 of them, and planar: smallest eigenvalue under a tenth of the middle one), in
+  /// parallel. Computed once: the corrections hardly turn a pass.
+  void Normals(int k, double radius) {
+    normal_state.assign(p.size(), -1);
+    normal.assign(p.size(), Eigen::Vector3d::UnitZ());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 256), [&](const auto& range) {
+      std::vector<std::pair<double, uint32_t>> near;
+      for (size_t i = range.begin(); i != range.end(); ++i) {
+        near.clear();
+        ForNear(p[i], [&](uint32_t j, double d2) {
+          if (d2 <= radius * radius) near.emplace_back(d2, j);
+        });
+        if (near.size() < 5) continue;
+        const size_t m = std::min(near.size(), static_cast<size_t>(k));
+        std::partial_sort(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(m), near.end());
+        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+        for (size_t j = 0; j < m; ++j) mean += p[near[j].second];
+        mean /= static_cast<double>(m);
+        Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+        for (size_t j = 0; j < m; ++j)
+          cov += (p[near[j].second] - mean) * (p[near[j].second] - mean).transpose();
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov / static_cast<double>(m));
+        const Eigen::Vector3d ev = es.eigenvalues();
+        if (ev(0) < 0.1 * ev(1)) {
+          normal[i] = es.eigenvectors().col(0);
+          normal_state[i] = 1;
+        }
       }
-    }
-    n = normal[i];
-    return normal_state[i] == 1;
+    });
   }
 };
 
@@ -242,8 +293,12 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
   const std::vector<double>& out_t = poses.times();
   const double point_info = 1 / (o.point_sigma_m * o.point_sigma_m);
   const double normal_radius = 4 * o.voxel_m;
+  const double cell_m = std::max(o.max_corr_dist_m, normal_radius);
   for (int iter = 0; iter < o.iterations; ++iter) {
-    for (auto& c : clouds) c.Rebuild();
+    tbb::parallel_for(size_t{0}, clouds.size(), [&](size_t i) {
+      clouds[i].Rebuild(cell_m);
+      if (iter == 0) clouds[i].Normals(o.normal_neighbours, normal_radius);
+    });
     std::unordered_map<int64_t, Mat6> blocks;
     Eigen::VectorXd g = Eigen::VectorXd::Zero(6 * K);
     auto block = [&](int a, int b) -> Mat6& {
@@ -255,30 +310,52 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
     double sum_sq = 0;
     std::vector<float> abs_r;
     std::vector<Corr> rows;
-    std::vector<int> idx(1);
-    std::vector<float> d2(1);
     const double max_d2 = o.max_corr_dist_m * o.max_corr_dist_m;
+    std::vector<Corr> found;
+    std::vector<float> pair_scale;  // per row, of its pass pair; 0: too few rows
+    constexpr size_t kMinPairRows = 200;
     for (size_t i = 0; i < clouds.size(); ++i)
       for (size_t j = i + 1; j < clouds.size(); ++j) {
-        PassCloud& src = clouds[i];
-        PassCloud& dst = clouds[j];
+        const PassCloud& src = clouds[i];
+        const PassCloud& dst = clouds[j];
         Eigen::AlignedBox3d reach = dst.box;
         reach.min().array() -= o.max_corr_dist_m;
         reach.max().array() += o.max_corr_dist_m;
         if (!reach.intersects(src.box)) continue;
-        for (size_t s = 0; s < src.p.size(); ++s) {
-          const Eigen::Vector3d& p = src.p[s];
-          if (!reach.contains(p)) continue;
-          if (dst.tree.nearestKSearch((*src.cloud)[s], 1, idx, d2) < 1 || d2[0] > max_d2) continue;
-          Eigen::Vector3d n;
-          if (!dst.Normal(idx[0], o.normal_neighbours, normal_radius, n)) continue;
-          const Eigen::Vector3d& q = dst.p[idx[0]];
-          const double r0 = n.dot(p - q);
-          rows.push_back({static_cast<uint32_t>(i), static_cast<uint32_t>(s),
-                          static_cast<uint32_t>(j), static_cast<uint32_t>(idx[0]),
-                          static_cast<float>(r0)});
-          sum_sq += r0 * r0;
-          abs_r.push_back(static_cast<float>(std::abs(r0)));
+        // In parallel into one slot per source point, then kept in point order, so that
+        // the sums below do not depend on the thread count.
+        found.assign(src.p.size(), Corr{0, 0, 0, 0, NAN});
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, src.p.size(), 512), [&](const auto& r) {
+          for (size_t s = r.begin(); s != r.end(); ++s) {
+            const Eigen::Vector3d& p = src.p[s];
+            if (!reach.contains(p)) continue;
+            const int q_index = dst.Nearest(p, max_d2);
+            if (q_index < 0 || dst.normal_state[q_index] != 1) continue;
+            const double r0 = dst.normal[q_index].dot(p - dst.p[q_index]);
+            found[s] = {static_cast<uint32_t>(i), static_cast<uint32_t>(s),
+                        static_cast<uint32_t>(j), static_cast<uint32_t>(q_index),
+                        static_cast<float>(r0)};
+          }
+        });
+        const size_t first = rows.size();
+        for (const Corr& c : found) {
+          if (std::isnan(c.r0)) continue;
+          rows.push_back(c);
+          sum_sq += double{c.r0} * c.r0;
+          abs_r.push_back(std::abs(c.r0));
+        }
+        // The robust scale of this pair's residuals (1.4826 x the median): a pass that
+        // drifted has residuals far above the noise, all of one sign, and a Huber
+        // threshold and gate set by the well-aligned pairs would let it move only a
+        // little per iteration.
+        if (rows.size() - first >= kMinPairRows) {
+          std::vector<float> pair_abs(abs_r.begin() + static_cast<std::ptrdiff_t>(first),
+                                      abs_r.end());
+          auto mid = pair_abs.begin() + static_cast<std::ptrdiff_t>(pair_abs.size() / 2);
+          std::nth_element(pair_abs.begin(), mid, pair_abs.end());
+          pair_scale.resize(rows.size(), 1.4826f * *mid);
+        } else {
+          pair_scale.resize(rows.size(), 0.0f);  // the global scale
         }
       }
     it_rep.correspondences = rows.size();
@@ -291,9 +368,34 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
                      abs_r.end());
     it_rep.residual_median_m = abs_r[abs_r.size() / 2];
     // Outliers (a wall matched to the floor, a spike) are left out; Huber for the rest.
-    const double gate = std::max(o.outlier_gate * 1.4826 * it_rep.residual_median_m, o.huber_m);
-    for (const Corr& corr : rows) {
+    // Consecutive rows mostly involve the same (up to) four nodes: they are summed in a
+    // 24 x 24 block of those nodes, which is added to the sparse blocks only when the
+    // nodes change (a hash lookup per node pair and row was most of the solve's time).
+    constexpr double kHuberK = 1.345;  // the usual Huber constant, in robust sigmas
+    using Mat24 = Eigen::Matrix<double, 24, 24>;
+    using Vec24 = Eigen::Matrix<double, 24, 1>;
+    int frame[4];
+    int frame_n = 0;
+    Mat24 H_frame = Mat24::Zero();
+    Vec24 g_frame = Vec24::Zero();
+    const auto flush = [&] {
+      const Mat24 full = H_frame.selfadjointView<Eigen::Upper>();
+      for (int x = 0; x < frame_n; ++x) {
+        g.segment<6>(6 * frame[x]) += g_frame.segment<6>(6 * x);
+        for (int y = 0; y < frame_n; ++y)
+          block(frame[x], frame[y]) += full.block<6, 6>(6 * x, 6 * y);
+      }
+      frame_n = 0;
+      H_frame.setZero();
+      g_frame.setZero();
+    };
+    const double global_scale = 1.4826 * it_rep.residual_median_m;
+    for (size_t ri = 0; ri < rows.size(); ++ri) {
+      const Corr& corr = rows[ri];
       const double r0 = corr.r0;
+      const double scale = pair_scale[ri] > 0 ? pair_scale[ri] : global_scale;
+      const double gate = std::max(o.outlier_gate * scale, o.huber_m);
+      const double huber = std::max(o.huber_m, kHuberK * scale);
       if (std::abs(r0) > gate) {
         ++it_rep.outliers;
         continue;
@@ -312,13 +414,25 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       nodes.Weights(dst.t[corr.dp], a, ua, b, ub);
       row.Add(a, -Jac(q, nodes.c[a], n, ua));
       row.Add(b, -Jac(q, nodes.c[b], n, ub));
-      const double w = point_info * (std::abs(r0) <= o.huber_m ? 1.0 : o.huber_m / std::abs(r0));
+      const double w = point_info * (std::abs(r0) <= huber ? 1.0 : huber / std::abs(r0));
+      // The slots of the row's nodes in the frame; a node not in it starts a new frame.
+      int slot[4];
       for (int x = 0; x < row.n; ++x) {
-        g.segment<6>(6 * row.node[x]) += w * r0 * row.j[x];
-        for (int y = 0; y < row.n; ++y)
-          block(row.node[x], row.node[y]) += w * row.j[x] * row.j[y].transpose();
+        slot[x] = -1;
+        for (int y = 0; y < frame_n; ++y)
+          if (frame[y] == row.node[x]) slot[x] = y;
       }
+      if (std::any_of(slot, slot + row.n, [](int v) { return v < 0; })) {
+        flush();
+        for (int x = 0; x < row.n; ++x) frame[x] = row.node[x], slot[x] = x;
+        frame_n = row.n;
+      }
+      Vec24 J = Vec24::Zero();
+      for (int x = 0; x < row.n; ++x) J.segment<6>(6 * slot[x]) += row.j[x];
+      H_frame.selfadjointView<Eigen::Upper>().rankUpdate(J, w);
+      g_frame += (w * r0) * J;
     }
+    flush();
     for (int k = 0; k < K; ++k) {
       block(k, k).diagonal() += abs_info[k];
       g.segment<6>(6 * k) += abs_info[k].cwiseProduct(nodes.acc[k]);
@@ -356,21 +470,26 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       it_rep.max_update_pos_m = std::max(it_rep.max_update_pos_m, delta[k].tail<3>().norm());
     }
     // Apply: soundings, output poses, then the node centres.
+    std::vector<Motion> motion;
+    motion.reserve(nodes.size());
+    for (int k = 0; k < K; ++k) motion.emplace_back(delta[k], nodes.c[k]);
     for (auto& c : clouds)
-      for (size_t s = 0; s < c.p.size(); ++s) c.p[s] = Apply(nodes, delta, c.t[s], c.p[s]);
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, c.p.size(), 4096), [&](const auto& r) {
+        for (size_t s = r.begin(); s != r.end(); ++s) c.p[s] = Apply(nodes, motion, c.t[s], c.p[s]);
+      });
     for (size_t s = 0; s < out_poses.size(); ++s) {
       int a, b;
       double ua, ub;
       nodes.Weights(out_t[s], a, ua, b, ub);
       Pose& P = out_poses[s];
       const Eigen::Vector3d w = ua * delta[a].head<3>() + ub * delta[b].head<3>();
-      P.p_map = Apply(nodes, delta, out_t[s], P.p_map);
+      P.p_map = Apply(nodes, motion, out_t[s], P.p_map);
       if (w.norm() > 0)
         P.q_map_body =
             (Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w / w.norm())) * P.q_map_body)
                 .normalized();
     }
-    for (int k = 0; k < K; ++k) nodes.c[k] = Moved(delta[k], nodes.c[k], nodes.c[k]);
+    for (int k = 0; k < K; ++k) nodes.c[k] = motion[k](nodes.c[k]);
     rep.iterations.push_back(it_rep);
     if (it_rep.max_update_pos_m < o.min_update_m &&
         it_rep.max_update_rot_rad * 10 < o.min_update_m)  // 1 mm per 10 m lever

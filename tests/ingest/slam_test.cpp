@@ -87,7 +87,7 @@ TEST_F(SlamSim, ASmoothDriftInAnOutageIsCorrectedTowardTheTruth) {
   std::printf("%s\n", SlamReportJson(r->report).c_str());
   ASSERT_EQ(r->trajectory.size(), drifted.size());
   EXPECT_EQ(r->trajectory.times(), drifted.times());
-  EXPECT_LT(after, before / 2);
+  EXPECT_LT(after, before / 5);  // issue 9 asks 5x on bejanca; this drift gives ~11x
   ASSERT_TRUE(r->report.consistency_evaluated);
   EXPECT_LT(r->report.consistency_after.rms_m, r->report.consistency_before.rms_m);
 }

@@ -50,7 +50,7 @@ struct SlamOptions {
   double point_sigma_m = 0.15;
   /// Residuals beyond this many robust sigmas (1.4826 x median |r|) are left out.
   double outlier_gate = 3.0;
-  int iterations = 8;
+  int iterations = 30;
   double min_update_m = 1e-3;  ///< stop when the largest node update moves less
   // Odometry prior: sigma of the change of the correction from one node to the next.
   double odo_sigma_pos_m = 0.02;
