@@ -13,6 +13,7 @@ void AddConsistencyCommand(CLI::App* eval) {
     std::string log, poses;
     ingest::ConsistencyOptions o;
     bool json = false;
+    std::string boresight;
   };
   auto a = std::make_shared<Args>();
   auto* cmd = eval->add_subcommand(
@@ -38,7 +39,14 @@ void AddConsistencyCommand(CLI::App* eval) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_flag("--json", a->json, "print the report as one JSON object");
+  cmd->add_option("--boresight", a->boresight,
+                  "X,Y,Z degrees: the multibeam's mounting corrected by this rotation (strata "
+                  "slam --boresight)");
   cmd->callback([a] {
+    if (!a->boresight.empty()) {
+      const auto b = ParseBoresightDeg(a->boresight);
+      a->o.prep.boresight_rad = {b[0], b[1], b[2]};
+    }
     const auto poses = Unwrap(ingest::PoseTrajectory::ReadTum(a->poses));
     const auto r = Unwrap(ingest::EvaluateConsistency(a->log, poses, a->o));
     int used = 0;

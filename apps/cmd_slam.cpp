@@ -55,6 +55,9 @@ void RegisterSlamCommand(CLI::App& app) {
   cmd->add_option("--huber", a->o.huber_m, "Huber threshold, metres")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  cmd->add_flag("--boresight", a->o.estimate_boresight,
+                "also estimate one rotation of the multibeam's mounting for the survey (a "
+                "patch test); reported in degrees about body x, y, z, for ingest --boresight");
   cmd->callback([a] {
     a->o.default_sigma.pos_m.setConstant(a->o.default_sigma.pos_m(0));
     a->o.default_sigma.rot_rad.setConstant(a->o.default_sigma.rot_rad(0));
@@ -103,6 +106,11 @@ void RegisterSlamCommand(CLI::App& app) {
     }
     std::printf("correction    max %.3f m, %.3f deg\n", rep.max_correction_pos_m,
                 rep.max_correction_rot_rad * 57.29577951308232);
+    if (rep.boresight_estimated)
+      std::printf("boresight     %.4f,%.4f,%.4f deg (body x, y, z)\n",
+                  rep.boresight_rad.x() * 57.29577951308232,
+                  rep.boresight_rad.y() * 57.29577951308232,
+                  rep.boresight_rad.z() * 57.29577951308232);
     if (rep.consistency_evaluated)
       std::printf("consistency   rms %.4f m -> %.4f m (median |d| %.4f -> %.4f m)\n",
                   rep.consistency_before.rms_m, rep.consistency_after.rms_m,

@@ -148,8 +148,16 @@ void RegisterStoreCommands(CLI::App& app) {
       ->check(CLI::IsMember({"ray", "beam"}))
       ->capture_default_str();
   ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
-  ingest->callback([o, model] {
+  auto boresight = std::make_shared<std::string>();
+  ingest->add_option("--boresight", *boresight,
+                     "X,Y,Z degrees: correct the multibeam's mounting by this rotation about "
+                     "body x, y, z (strata slam --boresight estimates it)");
+  ingest->callback([o, model, boresight] {
     o->beam_model = *model == "beam";
+    if (!boresight->empty()) {
+      const auto b = ParseBoresightDeg(*boresight);
+      o->prep.boresight_rad = {b[0], b[1], b[2]};
+    }
     RunIngest(*o);
   });
 

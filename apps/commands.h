@@ -6,6 +6,9 @@
 
 #include <CLI/CLI.hpp>
 
+#include <array>
+#include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
@@ -27,6 +30,20 @@ T Unwrap(Result<T> r) {
 }
 inline void Unwrap(Result<void> r) {
   if (!r.ok()) throw DataError(r.error().message);
+}
+
+/// `--boresight X,Y,Z` (degrees about body x, y, z, as strata slam --boresight prints it)
+/// as a rotation vector in radians; a CLI::ValidationError naming the flag otherwise.
+inline std::array<double, 3> ParseBoresightDeg(const std::string& text) {
+  double v[3];
+  char end = 0;
+  if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &v[0], &v[1], &v[2], &end) != 3 ||
+      !std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]) || std::abs(v[0]) > 10 ||
+      std::abs(v[1]) > 10 || std::abs(v[2]) > 10)
+    throw CLI::ValidationError("--boresight",
+                               "expected X,Y,Z in degrees (each within 10), got '" + text + "'");
+  constexpr double kRad = 3.14159265358979323846 / 180;
+  return {v[0] * kRad, v[1] * kRad, v[2] * kRad};
 }
 
 /// `strata log info|cat|sample`.

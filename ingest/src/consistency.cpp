@@ -127,6 +127,8 @@ Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
         passes[k].points += scan.points_map.size();
         out[k].points.insert(out[k].points.end(), scan.points_map.begin(), scan.points_map.end());
         out[k].t_s.insert(out[k].t_s.end(), scan.points_map.size(), scan.t_s);
+        out[k].origins.insert(out[k].origins.end(), scan.points_map.size(),
+                              scan.origin_map.cast<float>());
       },
       prep_config);
   if (!done) return done.error();

@@ -44,29 +44,34 @@ std::string CalibrationJson(const proto::LogHeader& h) {
 
 std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
                            bool has_pose_records, uint64_t scans_from, uint64_t scans_to) {
-  return json{{"log_complete", log_complete},
-              // The log's scan records this version accounts for, [from, to) in the log's
-              // order: where an interrupted ingest resumes.
-              {"log_scan_records", {{"from", scans_from}, {"to", scans_to}}},
-              {"tsdf",
-               {{"voxel_m", t.voxel_m},
-                {"truncation_m", t.truncation_m},
-                {"w_max", t.w_max},
-                {"carve_band_m", t.carve_band_m},
-                {"carve_erosion", t.carve_erosion}}},
-              {"sensor_model", o.beam_model ? "beam" : "ray"},
-              {"weight", o.weight},
-              {"batch_pings", o.batch_pings},
-              {"version_every_s", o.version_every_s},
-              {"poses", !o.poses_path.empty() ? fs::path(o.poses_path).filename().string()
-                        : has_pose_records    ? "log pose records"
-                                              : "strata localize (ESKF + RTS smoother)"},
-              {"scan_prep",
-               {{"min_range_m", o.prep.min_range_m},
-                {"max_range_m", o.prep.max_range_m},
-                {"max_abs_across_deg", o.prep.max_abs_across_deg},
-                {"min_quality", o.prep.min_quality}}}}
-      .dump();
+  json j{{"log_complete", log_complete},
+         // The log's scan records this version accounts for, [from, to) in the log's
+         // order: where an interrupted ingest resumes.
+         {"log_scan_records", {{"from", scans_from}, {"to", scans_to}}},
+         {"tsdf",
+          {{"voxel_m", t.voxel_m},
+           {"truncation_m", t.truncation_m},
+           {"w_max", t.w_max},
+           {"carve_band_m", t.carve_band_m},
+           {"carve_erosion", t.carve_erosion}}},
+         {"sensor_model", o.beam_model ? "beam" : "ray"},
+         {"weight", o.weight},
+         {"batch_pings", o.batch_pings},
+         {"version_every_s", o.version_every_s},
+         {"poses", !o.poses_path.empty() ? fs::path(o.poses_path).filename().string()
+                   : has_pose_records    ? "log pose records"
+                                         : "strata localize (ESKF + RTS smoother)"},
+         {"scan_prep",
+          {{"min_range_m", o.prep.min_range_m},
+           {"max_range_m", o.prep.max_range_m},
+           {"max_abs_across_deg", o.prep.max_abs_across_deg},
+           {"min_quality", o.prep.min_quality}}}};
+  // Only when set, so that the parameters of a survey ingested without it stay as before.
+  if (!o.prep.boresight_rad.isZero())
+    j["scan_prep"]["boresight_deg"] = {o.prep.boresight_rad.x() * 180 / M_PI,
+                                       o.prep.boresight_rad.y() * 180 / M_PI,
+                                       o.prep.boresight_rad.z() * 180 / M_PI};
+  return j.dump();
 }
 
 /// Empty if the log's site is the store's (or the log names no origin), else why not.

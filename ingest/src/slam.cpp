@@ -65,6 +65,8 @@ Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Motion>& motion, dou
 struct PassCloud {
   std::vector<Eigen::Vector3d> p;
   std::vector<double> t;
+  std::vector<Eigen::Vector3d> o;     // each point's sensor origin (moved with it)
+  std::vector<Eigen::Quaternionf> q;  // the body attitude at its time (for the boresight)
   Eigen::AlignedBox3d box;
   std::vector<int8_t> normal_state;  // 1 ok, -1 not planar (computed once, in Normals())
   std::vector<Eigen::Vector3d> normal;
@@ -163,10 +165,12 @@ struct PassCloud {
   }
 };
 
-/// One row of the linearised point-to-plane residual: up to four node Jacobians.
+/// One row of the linearised point-to-plane residual: up to four node Jacobians and the
+/// boresight's.
+constexpr int kRowNodes = 5;
 struct Row {
-  int node[4];
-  Vec6 j[4];
+  int node[kRowNodes];
+  Vec6 j[kRowNodes];
   int n = 0;
   void Add(int k, const Vec6& v) {
     for (int i = 0; i < n; ++i)
@@ -209,7 +213,7 @@ PoseSigma SigmaAt(const std::vector<PoseSigma>& s, double t, const PoseSigma& de
 }
 
 /// Per pass: one point per voxel (the first), so that dense passes do not dominate.
-PassCloud Subsample(const TimedPoints& in, double voxel) {
+PassCloud Subsample(const TimedPoints& in, double voxel, const PoseTrajectory& poses) {
   PassCloud out;
   std::unordered_map<uint64_t, char> seen;
   seen.reserve(in.points.size() / 4);
@@ -222,6 +226,13 @@ PassCloud Subsample(const TimedPoints& in, double voxel) {
     if (!seen.emplace(k, 1).second) continue;
     out.p.push_back(x.cast<double>());
     out.t.push_back(in.t_s[i]);
+    out.o.push_back(in.origins[i].cast<double>());
+    if (out.t.size() > 1 && out.t[out.t.size() - 2] == in.t_s[i]) {
+      out.q.push_back(out.q.back());  // the same scan
+    } else {
+      const auto pose = poses.At(in.t_s[i], 1e12);
+      out.q.push_back(pose ? pose->q_map_body.cast<float>() : Eigen::Quaternionf::Identity());
+    }
   }
   return out;
 }
@@ -256,7 +267,7 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
   for (size_t k = 0; k < timed->size(); ++k) {
     if (!passes[k].used || (*timed)[k].points.empty()) continue;
     rep.points += (*timed)[k].points.size();
-    clouds.push_back(Subsample((*timed)[k], o.voxel_m));
+    clouds.push_back(Subsample((*timed)[k], o.voxel_m, poses));
     rep.points_subsampled += clouds.back().p.size();
   }
   timed->clear();
@@ -274,6 +285,13 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
   for (double t : nodes.t) nodes.c.push_back(poses.At(t, 1e12)->p_map);
   nodes.acc.assign(nodes.size(), Vec6::Zero());
   const int K = static_cast<int>(nodes.size());
+  // The boresight, if estimated, is one more "node" after the trajectory's: its rotation
+  // part is the mount correction, its translation part is held at zero.
+  const int KB = o.estimate_boresight ? K : -1;
+  const int N = o.estimate_boresight ? K + 1 : K;
+  Vec6 bore_acc = Vec6::Zero(), bore_info;
+  bore_info << Eigen::Vector3d::Constant(1 / (o.boresight_sigma_rad * o.boresight_sigma_rad)),
+      Eigen::Vector3d::Constant(1e12);
   rep.nodes = nodes.size();
 
   // Prior information per node (absolute) and per step (odometry), [w v] order.
@@ -300,9 +318,9 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       if (iter == 0) clouds[i].Normals(o.normal_neighbours, normal_radius);
     });
     std::unordered_map<int64_t, Mat6> blocks;
-    Eigen::VectorXd g = Eigen::VectorXd::Zero(6 * K);
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(6 * N);
     auto block = [&](int a, int b) -> Mat6& {
-      auto [it, fresh] = blocks.try_emplace(static_cast<int64_t>(a) * K + b);
+      auto [it, fresh] = blocks.try_emplace(static_cast<int64_t>(a) * N + b);
       if (fresh) it->second.setZero();
       return it->second;
     };
@@ -372,9 +390,9 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
     // 24 x 24 block of those nodes, which is added to the sparse blocks only when the
     // nodes change (a hash lookup per node pair and row was most of the solve's time).
     constexpr double kHuberK = 1.345;  // the usual Huber constant, in robust sigmas
-    using Mat24 = Eigen::Matrix<double, 24, 24>;
-    using Vec24 = Eigen::Matrix<double, 24, 1>;
-    int frame[4];
+    using Mat24 = Eigen::Matrix<double, 6 * kRowNodes, 6 * kRowNodes>;
+    using Vec24 = Eigen::Matrix<double, 6 * kRowNodes, 1>;
+    int frame[kRowNodes];
     int frame_n = 0;
     Mat24 H_frame = Mat24::Zero();
     Vec24 g_frame = Vec24::Zero();
@@ -414,9 +432,16 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       nodes.Weights(dst.t[corr.dp], a, ua, b, ub);
       row.Add(a, -Jac(q, nodes.c[a], n, ua));
       row.Add(b, -Jac(q, nodes.c[b], n, ub));
+      if (KB >= 0) {
+        // n . ((R d) x v) = d . R^T (v x n), v from the sensor to the sounding.
+        Vec6 jb = Vec6::Zero();
+        jb.head<3>() = src.q[corr.sp].cast<double>().conjugate() * (p - src.o[corr.sp]).cross(n) -
+                       dst.q[corr.dp].cast<double>().conjugate() * (q - dst.o[corr.dp]).cross(n);
+        row.Add(KB, jb);
+      }
       const double w = point_info * (std::abs(r0) <= huber ? 1.0 : huber / std::abs(r0));
       // The slots of the row's nodes in the frame; a node not in it starts a new frame.
-      int slot[4];
+      int slot[kRowNodes];
       for (int x = 0; x < row.n; ++x) {
         slot[x] = -1;
         for (int y = 0; y < frame_n; ++y)
@@ -433,6 +458,10 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       g_frame += (w * r0) * J;
     }
     flush();
+    if (KB >= 0) {
+      block(KB, KB).diagonal() += bore_info;
+      g.segment<6>(6 * KB) += bore_info.cwiseProduct(bore_acc);
+    }
     for (int k = 0; k < K; ++k) {
       block(k, k).diagonal() += abs_info[k];
       g.segment<6>(6 * k) += abs_info[k].cwiseProduct(nodes.acc[k]);
@@ -449,12 +478,12 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
     std::vector<Eigen::Triplet<double>> trip;
     trip.reserve(blocks.size() * 36);
     for (const auto& [key, m] : blocks) {
-      const int a = static_cast<int>(key / K), b = static_cast<int>(key % K);
+      const int a = static_cast<int>(key / N), b = static_cast<int>(key % N);
       for (int r = 0; r < 6; ++r)
         for (int c = 0; c < 6; ++c)
           if (m(r, c) != 0) trip.emplace_back(6 * a + r, 6 * b + c, m(r, c));
     }
-    Eigen::SparseMatrix<double> H(6 * K, 6 * K);
+    Eigen::SparseMatrix<double> H(6 * N, 6 * N);
     H.setFromTriplets(trip.begin(), trip.end());
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(H);
     if (solver.info() != Eigen::Success)
@@ -469,13 +498,23 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
       it_rep.max_update_rot_rad = std::max(it_rep.max_update_rot_rad, delta[k].head<3>().norm());
       it_rep.max_update_pos_m = std::max(it_rep.max_update_pos_m, delta[k].tail<3>().norm());
     }
+    Eigen::Vector3d bore_delta = Eigen::Vector3d::Zero();
+    if (KB >= 0) {
+      bore_delta = dx.segment<3>(6 * KB);
+      bore_acc.head<3>() += bore_delta;
+      it_rep.max_update_rot_rad = std::max(it_rep.max_update_rot_rad, bore_delta.norm());
+    }
     // Apply: soundings, output poses, then the node centres.
     std::vector<Motion> motion;
     motion.reserve(nodes.size());
     for (int k = 0; k < K; ++k) motion.emplace_back(delta[k], nodes.c[k]);
     for (auto& c : clouds)
       tbb::parallel_for(tbb::blocked_range<size_t>(0, c.p.size(), 4096), [&](const auto& r) {
-        for (size_t s = r.begin(); s != r.end(); ++s) c.p[s] = Apply(nodes, motion, c.t[s], c.p[s]);
+        for (size_t s = r.begin(); s != r.end(); ++s) {
+          c.p[s] = Apply(nodes, motion, c.t[s], c.p[s]);
+          c.o[s] = Apply(nodes, motion, c.t[s], c.o[s]);
+          if (KB >= 0) c.p[s] += (c.q[s].cast<double>() * bore_delta).cross(c.p[s] - c.o[s]);
+        }
       });
     for (size_t s = 0; s < out_poses.size(); ++s) {
       int a, b;
@@ -500,9 +539,13 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
     rep.max_correction_pos_m = std::max(rep.max_correction_pos_m, a.tail<3>().norm());
   }
   result.trajectory = PoseTrajectory(out_t, std::move(out_poses));
+  rep.boresight_estimated = KB >= 0;
+  rep.boresight_rad = bore_acc.head<3>();
   if (o.evaluate_consistency) {
     auto before = EvaluateConsistency(log_path, poses, o.consistency);
-    auto after = EvaluateConsistency(log_path, result.trajectory, o.consistency);
+    ConsistencyOptions with_boresight = o.consistency;
+    with_boresight.prep.boresight_rad += rep.boresight_rad;
+    auto after = EvaluateConsistency(log_path, result.trajectory, with_boresight);
     if (before && after) {
       rep.consistency_evaluated = true;
       rep.consistency_before = *before;

@@ -56,6 +56,9 @@ std::string SlamReportJson(const SlamReport& r) {
                     {"iterations", its},
                     {"max_correction_pos_m", r.max_correction_pos_m},
                     {"max_correction_rot_deg", r.max_correction_rot_rad * 180 / M_PI}};
+  if (r.boresight_estimated)
+    j["boresight_deg"] = {r.boresight_rad.x() * 180 / M_PI, r.boresight_rad.y() * 180 / M_PI,
+                          r.boresight_rad.z() * 180 / M_PI};
   auto cons = [](const ConsistencyReport& c) {
     return ordered_json{{"rms_m", c.rms_m},
                         {"median_abs_m", c.median_abs_m},

@@ -114,6 +114,45 @@ TEST_F(SlamSim, TheTrueTrajectoryStays) {
   }
 }
 
+TEST_F(SlamSim, AMountMisalignmentIsEstimatedAndTheTrajectoryStays) {
+  // The same survey with the multibeam's mounting in the header wrong by 0.5 degrees
+  // (sim::BelievedMounts: about the axis (1, 0.5, 0.25)), processed with the true poses.
+  const fs::path mis = dir_ / "misaligned";
+  sim::SimConfig c;
+  ASSERT_TRUE(sim::ScenarioConfig("small", c));
+  c.misalign_deg = 0.5;
+  ASSERT_TRUE(sim::Simulate(c, mis.string()).ok());
+  const std::string log = (mis / "survey.slog").string();
+  const PoseTrajectory truth = Truth();
+  SlamOptions o;
+  o.estimate_boresight = true;
+  auto r = CorrectDrift(log, truth, o);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  // The correction undoes the error: minus 0.5 degrees about that axis.
+  const Eigen::Vector3d expected = -0.5 * M_PI / 180 * Eigen::Vector3d(1, 0.5, 0.25).normalized();
+  const Eigen::Vector3d found = r->report.boresight_rad;
+  const double after = ApeRms(r->trajectory, truth);
+  std::printf(
+      "boresight found (%.3f %.3f %.3f) deg, expected (%.3f %.3f %.3f); APE %.4f m; "
+      "consistency %.4f -> %.4f m\n",
+      found.x() * 180 / M_PI, found.y() * 180 / M_PI, found.z() * 180 / M_PI,
+      expected.x() * 180 / M_PI, expected.y() * 180 / M_PI, expected.z() * 180 / M_PI, after,
+      r->report.consistency_before.rms_m, r->report.consistency_after.rms_m);
+  EXPECT_TRUE(r->report.boresight_estimated);
+  EXPECT_LT((found - expected).norm(), 0.1 * M_PI / 180);
+  // The poses were right: they stay (the mount takes the error), as in TheTrueTrajectoryStays.
+  EXPECT_LT(after, 0.010);
+  ASSERT_TRUE(r->report.consistency_evaluated);
+  EXPECT_LT(r->report.consistency_after.rms_m, 0.8 * r->report.consistency_before.rms_m);
+  // Without the boresight unknown the trajectory is bent to make up for the mount.
+  o.estimate_boresight = false;
+  o.evaluate_consistency = false;
+  auto bent = CorrectDrift(log, truth, o);
+  ASSERT_TRUE(bent.ok()) << bent.error().message;
+  EXPECT_FALSE(bent->report.boresight_estimated);
+  EXPECT_GT(ApeRms(bent->trajectory, truth), after);
+}
+
 TEST_F(SlamSim, BadInputIsAClearError) {
   const PoseTrajectory truth = Truth();
   SlamOptions o;

@@ -75,7 +75,8 @@ Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string
 /// PointsByPass's soundings with the time of the scan each came from.
 struct TimedPoints {
   std::vector<Eigen::Vector3f> points;
-  std::vector<double> t_s;  ///< one per point
+  std::vector<double> t_s;               ///< one per point
+  std::vector<Eigen::Vector3f> origins;  ///< one per point: its scan's sensor origin
 };
 
 /// As PointsByPass, each point with its scan time (for drift correction, ingest/slam.h).

@@ -29,6 +29,10 @@ struct ScanPrepConfig {
   uint32_t min_quality = 1;          ///< beams with a lower quality flag are dropped
   /// Acoustic images: the strongest echo must exceed this multiple of the beam's median.
   double min_echo_snr = 4.0;
+  /// A correction of the scanning sensors' mounting from the log header: a rotation
+  /// vector in the body frame, q_body_sensor -> exp(boresight) q_body_sensor (e.g. the
+  /// boresight that strata slam --boresight estimates). Zero: the header as it is.
+  Eigen::Vector3d boresight_rad = Eigen::Vector3d::Zero();
 };
 
 /// One scan in the map frame.

@@ -11,14 +11,19 @@
 /// 2. Soundings: every scan prepared at the trajectory's pose (TimedPointsByPass), each
 ///    point with its scan time; per pass (SplitPasses) subsampled on a voxel grid.
 /// 3. Correspondences: for every point of a pass, the nearest point of each later pass
-///    within `max_corr_dist_m` (kd-tree per pass); the target's normal from its neighbours.
+///    within `max_corr_dist_m` (a hash grid per pass); the target's normal from its
+///    neighbours.
 ///    Residual n . (p' - q'), both points moved by their own interpolated corrections:
-///    linear in up to four node corrections; Huber-weighted.
+///    linear in up to four node corrections; Huber-weighted, with the threshold and an
+///    outlier gate from the robust scale of each pass pair's residuals.
 /// 4. Priors: odometry xi_{k+1} - xi_k ~ 0 (sigma per node step), absolute xi_k ~ 0 with a
 ///    sigma per node (from `prior_sigmas`, e.g. the localizer's covariance sidecar, else
 ///    the defaults): it anchors the solution where GNSS was good and lets the surfaces move
 ///    it where GNSS was lost.
-/// 5. Sparse normal equations (SimplicialLDLT over 6K unknowns) solved, the correction
+/// 5. Optionally (`estimate_boresight`) one more unknown, a small rotation d of the
+///    scanning sensor's mounting in the body frame, common to all scans: a sounding x of a
+///    scan from origin o at body attitude R moves by (R d) x (x - o).
+/// 6. Sparse normal equations (SimplicialLDLT over 6K unknowns) solved, the correction
 ///    applied, the correspondences found again; `iterations` times or until the update is
 ///    tiny.
 #pragma once
@@ -63,6 +68,12 @@ struct SlamOptions {
   std::vector<PoseSigma> prior_sigmas;
   ConsistencyOptions consistency;  ///< passes, scan preparation and the report metric
   bool evaluate_consistency = true;
+  /// Also estimate one rotation of the scanning sensor's mounting for the whole survey
+  /// (a boresight calibration, as a patch test gives): a mount error tilts opposite
+  /// passes in opposite directions, and without this unknown the trajectory would be
+  /// bent to make up for it. Prior: zero with this sigma per axis.
+  bool estimate_boresight = false;
+  double boresight_sigma_rad = 0.035;
 };
 
 struct SlamIteration {
@@ -78,6 +89,10 @@ struct SlamReport {
   uint64_t points = 0, points_subsampled = 0;
   std::vector<SlamIteration> iterations;
   double max_correction_pos_m = 0, max_correction_rot_rad = 0;
+  bool boresight_estimated = false;
+  /// The mounting correction found (body frame rotation vector); the consistency after
+  /// is evaluated with it (ScanPrepConfig::boresight_rad).
+  Eigen::Vector3d boresight_rad = Eigen::Vector3d::Zero();
   bool consistency_evaluated = false;
   ConsistencyReport consistency_before, consistency_after;
   double seconds = 0;
