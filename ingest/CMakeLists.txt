@@ -12,6 +12,7 @@ add_library(strata_ingest STATIC
   src/pose_trajectory.cpp
   src/registration.cpp
   src/scan_prep.cpp
+  src/map_registration.cpp
   src/slam.cpp
   src/slam_io.cpp
   src/sound_speed.cpp)

@@ -4,12 +4,16 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <unordered_set>
 
 #include "strata/ingest/localizer.h"
 #include "strata/ingest/log_reader.h"
+#include "strata/ingest/slam.h"
 #include "strata/mapping/products.h"
 #include "strata/mapping/store.h"
 
@@ -66,6 +70,11 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
            {"max_range_m", o.prep.max_range_m},
            {"max_abs_across_deg", o.prep.max_abs_across_deg},
            {"min_quality", o.prep.min_quality}}}};
+  if (o.register_to_map)
+    j["registration"] = {{"window_pings", o.registration.window_pings},
+                         {"min_weight", o.registration.min_weight},
+                         {"point_sigma_m", o.registration.point_sigma_m},
+                         {"gate_chi2", o.registration.gate_chi2}};
   // Only when set, so that the parameters of a survey ingested without it stay as before.
   if (!o.prep.boresight_rad.isZero())
     j["scan_prep"]["boresight_deg"] = {o.prep.boresight_rad.x() * 180 / M_PI,
@@ -178,6 +187,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     else
       resume_after = std::max(resume_after, v.data_t1_s);
   }
+  std::shared_ptr<LocalizationResult> localization;
   if (localize) {
     // No poses given and none in the log: fuse its navigation records (localizer.h).
     LocalizerOptions lo;
@@ -188,7 +198,46 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
                                              " (the log has no pose records either; give "
                                              "--poses TRAJ.tum)");
     trajectory = loc->Trajectory();
+    localization = std::make_shared<LocalizationResult>(std::move(*loc));
     out.localized = true;
+  }
+  // Scan-to-map registration: the localization's covariance as the prior.
+  std::optional<MapRegistrar> registrar;
+  std::ofstream registered_out;
+  if (o.register_to_map) {
+    Eigen::Matrix<double, 6, 6> fallback = Eigen::Matrix<double, 6, 6>::Zero();
+    fallback.diagonal() << Eigen::Vector3d::Constant(o.default_sigma_pos_m * o.default_sigma_pos_m),
+        Eigen::Vector3d::Constant(o.default_sigma_rot_rad * o.default_sigma_rot_rad);
+    PoseCovAt cov_at = [fallback](double) { return fallback; };
+    if (localization) {
+      cov_at = [localization, fallback](double t) {
+        PoseWithCov pc;
+        return localization->At(t, pc) ? pc.cov : fallback;
+      };
+    } else if (!o.poses_path.empty()) {
+      std::string base = o.poses_path;
+      if (base.size() > 4 && base.substr(base.size() - 4) == ".tum") base.resize(base.size() - 4);
+      if (fs::exists(base + ".cov.jsonl")) {
+        auto sigmas = ReadCovSigmas(base + ".cov.jsonl");
+        if (!sigmas) return sigmas.error();
+        auto table = std::make_shared<std::vector<PoseSigma>>(std::move(*sigmas));
+        cov_at = [table, fallback](double t) {
+          if (table->empty()) return fallback;
+          auto it = std::lower_bound(table->begin(), table->end(), t,
+                                     [](const PoseSigma& a, double x) { return a.t_s < x; });
+          if (it == table->end()) --it;
+          Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
+          c.diagonal() << it->pos_m.cwiseAbs2(), it->rot_rad.cwiseAbs2();
+          return c;
+        };
+      }
+    }
+    registrar.emplace(o.registration, cov_at);
+    if (!o.registered_poses_path.empty()) {
+      registered_out.open(o.registered_poses_path);
+      if (!registered_out)
+        return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
+    }
   }
   auto all = (*store)->Versions();
   if (!all) return all.error();
@@ -207,7 +256,32 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   uint64_t scan_records = 0;  // scan records read so far (duplicates included)
   uint64_t v_records_from = resume_records;
   ScanPrepStats v_prep_start;
+  // With registration, scans wait in a window that is aligned to the map before it joins
+  // the batch.
+  std::vector<PreparedScan> window;
+  std::vector<Pose> window_poses;
+  auto flush_window = [&] {
+    if (window.empty()) return;
+    // To the map as it is: the store's and this log's scans integrated so far. Aligning
+    // to the store's map alone was measured worse on hrov (its pit floor is flat at the
+    // resolution of the surface survey; see BENCHMARKS.md).
+    registrar->Register(volume, window, window_poses);
+    char line[256];
+    for (size_t i = 0; i < window.size(); ++i) {
+      if (registered_out.is_open()) {
+        const Pose& p = window_poses[i];
+        std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", window[i].t_s,
+                      p.p_map.x(), p.p_map.y(), p.p_map.z(), p.q_map_body.x(), p.q_map_body.y(),
+                      p.q_map_body.z(), p.q_map_body.w());
+        registered_out << line;
+      }
+      batch.push_back(std::move(window[i]));
+    }
+    window.clear();
+    window_poses.clear();
+  };
   auto integrate = [&] {
+    if (registrar) flush_window();
     std::vector<mapping::ScanView> views;
     for (const auto& s : batch) {
       mapping::ScanView v{s.origin_map, &s.points_map, o.weight};
@@ -282,7 +356,14 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       prep.CountNoPose(r);
       continue;
     }
-    batch.push_back(prep.Prepare(r, *pose));
+    if (registrar) {
+      const Pose corrected = registrar->Corrected(*pose);
+      window.push_back(prep.Prepare(r, corrected));
+      window_poses.push_back(corrected);
+      if (window.size() >= o.registration.window_pings) flush_window();
+    } else {
+      batch.push_back(prep.Prepare(r, *pose));
+    }
     ++out.scans;
     ++v_scans;
     if (std::isnan(v_t0)) v_t0 = v_tmin = v_tmax = r.t();  // v_t0 opens the version
@@ -293,6 +374,12 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   if (auto c = commit(true, scan_records); !c) return c.error();
   out.resumed = resume_records > 0 || std::isfinite(resume_after);
   out.prep = prep.stats();
+  if (registrar) out.registration = registrar->stats();
+  if (registered_out.is_open()) {
+    registered_out.close();
+    if (!registered_out)
+      return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
+  }
   return out;
 }
 

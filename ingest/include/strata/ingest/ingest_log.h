@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "strata/ingest/log_reader.h"
+#include "strata/ingest/map_registration.h"
 #include "strata/ingest/scan_prep.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
@@ -29,6 +30,15 @@ struct IngestOptions {
   bool beam_model = false;     ///< cone of each ping's beam width instead of one ray per beam
   bool skip_corrupt = false;
   ScanPrepConfig prep;
+  /// Align each window of scans to the store's map before integrating it, and correct the
+  /// poses after it (map_registration.h). The prior is the localization's covariance:
+  /// the localizer's own, else the sidecar beside --poses (TRAJ.cov.jsonl), else
+  /// `default_sigma_*`.
+  bool register_to_map = false;
+  MapRegistrationOptions registration;
+  double default_sigma_pos_m = 0.1, default_sigma_rot_rad = 0.0087;
+  /// If set, the scans' corrected poses (TUM) are written here (with --register).
+  std::string registered_poses_path;
 };
 
 struct IngestSummary {
@@ -46,6 +56,7 @@ struct IngestSummary {
   uint64_t duplicates = 0;
   /// --skip-corrupt: the byte ranges skipped as corrupt (offset, bytes, why).
   std::vector<SkippedRange> skipped;
+  MapRegistrationStats registration;  ///< with register_to_map
 };
 
 /// Runs the pipeline. `progress` gets the fraction of the log read. Errors: the log's

@@ -1,0 +1,87 @@
+/// @file map_registration.h
+/// @brief Scan-to-map registration during ingest (`strata ingest --register`): each short
+/// window of pings is aligned to the store's TSDF surface before it is integrated, and the
+/// alignment corrects the poses of the pings after it.
+///
+/// Method:
+/// - The correction c = [w v] (a rotation vector and a translation, map frame) is applied to
+///   the localization's body pose: p -> p + v, R -> Exp(w) R; a sounding x of that pose
+///   moves to x + w x (x - p) + v.
+/// - c is the state of a small Kalman filter over the survey: it starts at zero with the
+///   localization's own covariance (the correction can be as large as the localization's
+///   error), and its covariance grows by `q_*` per second between windows (capped at the
+///   localization's).
+/// - A window (`window_pings` scans, prepared at the corrected poses) is aligned by
+///   Gauss-Newton on the point-to-surface residuals r = sdf(x): the map's signed distance
+///   and its gradient, trilinear over voxels that the map holds with weight >= `min_weight`
+///   (all eight corners), with a Huber weight. Its information H / sigma^2 is combined with
+///   the filter's prior P^-1, so a direction the surface does not constrain (a flat floor
+///   sliding sideways) keeps the prior instead of sliding.
+/// - Gate: the step's Mahalanobis distance under the prior, d^T P^-1 d, must be within
+///   `gate_chi2` (6 degrees of freedom), and enough soundings must have found the surface;
+///   otherwise the window is refused and keeps the correction it had.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <vector>
+
+#include "strata/ingest/pose_trajectory.h"
+#include "strata/ingest/scan_prep.h"
+#include "strata/mapping/tsdf_volume.h"
+
+namespace strata::ingest {
+
+struct MapRegistrationOptions {
+  size_t window_pings = 20;
+  int iterations = 6;
+  float min_weight = 3.0f;      ///< voxels with less weight are not surface the map knows
+  double max_abs_sdf_m = 0.35;  ///< samples further from the surface are left out
+  double huber_m = 0.05;        ///< Huber threshold of the residual
+  double point_sigma_m = 0.15;  ///< of one residual (neighbours are correlated)
+  size_t min_points = 200;      ///< soundings on the map's surface, per window
+  double gate_chi2 = 22.46;     ///< 6 degrees of freedom, 99.9 %
+  double q_pos_m = 0.005;       ///< random walk of the correction, m per sqrt(s)
+  double q_rot_rad = 0.0002;    ///< rad per sqrt(s)
+};
+
+struct MapRegistrationStats {
+  uint64_t windows = 0;
+  uint64_t accepted = 0;
+  uint64_t refused_few_points = 0;  ///< too few soundings on the map's surface
+  uint64_t refused_gate = 0;        ///< the step was beyond what the covariance allows
+  double max_correction_pos_m = 0;  ///< of the running correction
+};
+
+/// 6x6 covariance of the localization at a time, order [x y z rx ry rz] (PoseWithCov's).
+using PoseCovAt = std::function<Eigen::Matrix<double, 6, 6>(double t_s)>;
+
+class MapRegistrar {
+ public:
+  MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at);
+
+  /// The pose with the current correction applied.
+  Pose Corrected(const Pose& pose) const;
+
+  /// Aligns a window of scans (prepared at Corrected(poses[i])) to `map`, updates the
+  /// correction, and moves the scans' points and origins and `poses` (the corrected ones,
+  /// in and out) by the step.
+  void Register(const mapping::TsdfVolume& map, std::vector<PreparedScan>& scans,
+                std::vector<Pose>& poses);
+
+  const MapRegistrationStats& stats() const { return stats_; }
+  /// The running correction [w v] and its covariance.
+  const Eigen::Matrix<double, 6, 1>& correction() const { return c_; }
+  const Eigen::Matrix<double, 6, 6>& covariance() const { return P_; }
+
+ private:
+  MapRegistrationOptions o_;
+  PoseCovAt cov_at_;
+  Eigen::Matrix<double, 6, 1> c_ = Eigen::Matrix<double, 6, 1>::Zero();  ///< [w v]
+  Eigen::Matrix<double, 6, 6> P_ = Eigen::Matrix<double, 6, 6>::Zero();
+  double t_last_ = 0;
+  bool started_ = false;
+  MapRegistrationStats stats_;
+};
+
+}  // namespace strata::ingest

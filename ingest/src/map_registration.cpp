@@ -1,0 +1,180 @@
+// Scan-to-map registration on the TSDF (map_registration.h).
+#include "strata/ingest/map_registration.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+namespace strata::ingest {
+
+namespace {
+
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+/// [x y z rx ry rz] (the localizer's order) to [w v] (the correction's).
+Mat6 ToWv(const Mat6& cov_xyz_rot) {
+  Eigen::PermutationMatrix<6> perm;
+  perm.indices() << 3, 4, 5, 0, 1, 2;  // row i of the result is row perm(i) of the input
+  Mat6 out;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) out(r, c) = cov_xyz_rot(perm.indices()(r), perm.indices()(c));
+  return out;
+}
+
+Eigen::Quaterniond Exp(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  return a > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a)) : Eigen::Quaterniond::Identity();
+}
+
+/// The map's signed distance at x and its gradient, trilinear over the eight voxels
+/// around x; false unless all eight are active with weight >= min_weight.
+class SurfaceSampler {
+ public:
+  SurfaceSampler(const mapping::TsdfVolume& map, float min_weight)
+      : sdf_(map.sdf()->getConstAccessor()),
+        w_(map.weight()->getConstAccessor()),
+        vs_(map.config().voxel_m),
+        min_weight_(min_weight) {}
+
+  bool Sample(const Eigen::Vector3d& x, double& d, Eigen::Vector3d& grad) {
+    const Eigen::Vector3d u = x / vs_;
+    const Eigen::Vector3d b = u.array().floor();
+    const Eigen::Vector3d f = u - b;
+    const openvdb::Coord base(static_cast<int>(b.x()), static_cast<int>(b.y()),
+                              static_cast<int>(b.z()));
+    double v[2][2][2];
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j)
+        for (int k = 0; k < 2; ++k) {
+          const openvdb::Coord c = base.offsetBy(i, j, k);
+          float value = 0;
+          if (!sdf_.probeValue(c, value) || w_.getValue(c) < min_weight_) return false;
+          v[i][j][k] = value;
+        }
+    const auto lerp = [](double a, double b2, double t) { return a + (b2 - a) * t; };
+    // Along z, then y, then x; the gradient from the differences of the faces.
+    double vz[2][2], dz[2][2];
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j) {
+        vz[i][j] = lerp(v[i][j][0], v[i][j][1], f.z());
+        dz[i][j] = v[i][j][1] - v[i][j][0];
+      }
+    const double vy0 = lerp(vz[0][0], vz[0][1], f.y()), vy1 = lerp(vz[1][0], vz[1][1], f.y());
+    d = lerp(vy0, vy1, f.x());
+    grad.x() = (vy1 - vy0) / vs_;
+    grad.y() = lerp(vz[0][1] - vz[0][0], vz[1][1] - vz[1][0], f.x()) / vs_;
+    grad.z() = lerp(lerp(dz[0][0], dz[0][1], f.y()), lerp(dz[1][0], dz[1][1], f.y()), f.x()) / vs_;
+    return true;
+  }
+
+ private:
+  openvdb::FloatGrid::ConstAccessor sdf_, w_;
+  double vs_;
+  float min_weight_;
+};
+
+}  // namespace
+
+MapRegistrar::MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at)
+    : o_(options), cov_at_(std::move(cov_at)) {}
+
+Pose MapRegistrar::Corrected(const Pose& pose) const {
+  Pose out;
+  out.p_map = pose.p_map + c_.tail<3>();
+  out.q_map_body = (Exp(c_.head<3>()) * pose.q_map_body).normalized();
+  return out;
+}
+
+void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<PreparedScan>& scans,
+                            std::vector<Pose>& poses) {
+  if (scans.empty()) return;
+  ++stats_.windows;
+  const double t = scans.front().t_s;
+  // The prior: the running correction's covariance grown since the last window, at most
+  // the localization's own.
+  const Mat6 loc = ToWv(cov_at_(t));
+  if (!started_) {
+    P_ = loc;
+    started_ = true;
+  } else {
+    const double dt = std::max(0.0, t - t_last_);
+    P_.diagonal().head<3>().array() += o_.q_rot_rad * o_.q_rot_rad * dt;
+    P_.diagonal().tail<3>().array() += o_.q_pos_m * o_.q_pos_m * dt;
+    if (P_.trace() > loc.trace()) P_ = loc;
+  }
+  t_last_ = t;
+  Mat6 P = P_;
+  P.diagonal().array() += 1e-12;  // a zero covariance block must not make it singular
+  const Mat6 P_inv = P.inverse();
+
+  SurfaceSampler sampler(map, o_.min_weight);
+  const double info = 1 / (o_.point_sigma_m * o_.point_sigma_m);
+  Vec6 delta = Vec6::Zero();  // the step about each scan's vehicle position
+  Mat6 A = Mat6::Zero();
+  size_t used = 0;
+  for (int iter = 0; iter < o_.iterations; ++iter) {
+    Mat6 H = Mat6::Zero();
+    Vec6 g = Vec6::Zero();
+    used = 0;
+    const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
+    for (size_t s = 0; s < scans.size(); ++s) {
+      const Eigen::Vector3d& p = poses[s].p_map;
+      for (const Eigen::Vector3f& xf : scans[s].points_map) {
+        const Eigen::Vector3d a = xf.cast<double>() - p;
+        const Eigen::Vector3d x = xf.cast<double>() + w.cross(a) + v;
+        double d;
+        Eigen::Vector3d grad;
+        if (!sampler.Sample(x, d, grad) || std::abs(d) > o_.max_abs_sdf_m) continue;
+        const double gn = grad.norm();
+        if (!(gn > 0.5 && gn < 1.5)) continue;  // not a clean surface (a corner, an edge)
+        Vec6 J;
+        J.head<3>() = a.cross(grad);
+        J.tail<3>() = grad;
+        const double hw = std::abs(d) <= o_.huber_m ? 1.0 : o_.huber_m / std::abs(d);
+        H.noalias() += (info * hw) * J * J.transpose();
+        g.noalias() += (info * hw * d) * J;
+        ++used;
+      }
+    }
+    if (used < o_.min_points) break;
+    // Gauss-Newton with the prior on the step: (H + P^-1) dx = -(g + P^-1 delta).
+    A = H + P_inv;
+    const Vec6 dx = A.ldlt().solve(-(g + P_inv * delta));
+    if (!dx.allFinite()) {
+      used = 0;
+      break;
+    }
+    delta += dx;
+    if (dx.tail<3>().norm() < 1e-4 && dx.head<3>().norm() < 1e-5) break;
+  }
+  if (used < o_.min_points) {
+    ++stats_.refused_few_points;
+    return;
+  }
+  if (delta.dot(P_inv * delta) > o_.gate_chi2) {
+    ++stats_.refused_gate;
+    return;
+  }
+  ++stats_.accepted;
+  // The filter's update: the posterior of the step is that of the correction.
+  c_ += delta;
+  P_ = A.inverse();
+  P_ = 0.5 * (P_ + P_.transpose());
+  stats_.max_correction_pos_m = std::max(stats_.max_correction_pos_m, c_.tail<3>().norm());
+  const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
+  const Eigen::Quaterniond dq = Exp(w);
+  for (size_t s = 0; s < scans.size(); ++s) {
+    const Eigen::Vector3d p = poses[s].p_map;
+    for (Eigen::Vector3f& xf : scans[s].points_map) {
+      const Eigen::Vector3d x = xf.cast<double>();
+      xf = (p + dq * (x - p) + v).cast<float>();
+    }
+    scans[s].origin_map = p + dq * (scans[s].origin_map - p) + v;
+    poses[s].p_map = p + v;
+    poses[s].q_map_body = (dq * poses[s].q_map_body).normalized();
+  }
+}
+
+}  // namespace strata::ingest
