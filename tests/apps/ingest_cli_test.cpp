@@ -8,7 +8,9 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include <Eigen/Core>
 #include <fstream>
+#include <map>
 
 #include "strata/ingest/log_writer.h"
 #include "strata/mapping/signing.h"
@@ -143,3 +145,45 @@ TEST_F(IngestCli, NoPosesAndNoNavigationIsADataError) {
 // The kill -9 test is in crash_recovery_test.cpp (reliability_test).
 
 }  // namespace
+
+TEST_F(IngestCli, RegisterWritesTheCorrectedPosesAndBadFlagsAreClearErrors) {
+  const std::string store = (dir_ / "store-r").string();
+  const std::string out = (dir_ / "registered.tum").string();
+  // Into an empty store with the true poses: each window aligns to the scans integrated
+  // before it, and the poses stay within centimetres of the truth.
+  const auto r = Strata("ingest " + Log() + " --store " + store + " --poses " + Poses() +
+                        " --register --registered-poses " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("registration: "), std::string::npos) << r.out;
+  std::map<double, Eigen::Vector3d> truth;
+  {
+    std::ifstream f(Poses());
+    double t, x, y, z, qx, qy, qz, qw;
+    while (f >> t >> x >> y >> z >> qx >> qy >> qz >> qw) truth[t] = {x, y, z};
+  }
+  std::ifstream f(out);
+  double t, x, y, z, qx, qy, qz, qw;
+  size_t n = 0;
+  double worst = 0;
+  while (f >> t >> x >> y >> z >> qx >> qy >> qz >> qw) {
+    ++n;
+    auto it = truth.lower_bound(t - 1e-4);
+    ASSERT_NE(it, truth.end());
+    worst = std::max(worst, (it->second - Eigen::Vector3d(x, y, z)).norm());
+    EXPECT_NEAR(qx * qx + qy * qy + qz * qz + qw * qw, 1.0, 1e-6);
+  }
+  EXPECT_GT(n, 100u);
+  EXPECT_LT(worst, 0.05);
+  const auto v = nlohmann::json::parse(Strata("versions --json --store " + store).out);
+  EXPECT_NE(v.dump().find("registration"), std::string::npos) << v.dump();
+  // Bad flags name themselves.
+  const auto b = Strata("ingest " + Log() + " --store " + (dir_ / "store-r2").string() +
+                        " --poses " + Poses() + " --boresight 1,2");
+  EXPECT_EQ(b.exit_code, 2);
+  EXPECT_NE(b.out.find("--boresight"), std::string::npos) << b.out;
+  const auto w =
+      Strata("ingest " + Log() + " --store " + (dir_ / "store-r3").string() + " --poses " +
+             Poses() + " --register --registered-poses " + (dir_ / "no-such-dir/x.tum").string());
+  EXPECT_EQ(w.exit_code, 1);
+  EXPECT_NE(w.out.find("cannot write"), std::string::npos) << w.out;
+}
