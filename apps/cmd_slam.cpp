@@ -52,7 +52,8 @@ void RegisterSlamCommand(CLI::App& app) {
   cmd->add_option("--point-sigma", a->o.point_sigma_m, "of a point-to-plane residual, metres")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  cmd->add_option("--huber", a->o.huber_m, "Huber threshold, metres")
+  cmd->add_option("--huber", a->o.huber_m,
+                  "least Huber threshold, metres (per pass pair: at least 1.345 robust sigmas)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_flag("--boresight", a->o.estimate_boresight,

@@ -35,11 +35,18 @@ void RunIngest(const ingest::IngestOptions& o) {
     const auto& g = s.registration;
     std::printf(
         "registration: %llu windows, %llu aligned, %llu refused (%llu too few soundings "
-        "on the map, %llu beyond the covariance); largest correction %.3f m\n",
+        "on the map, %llu beyond the covariance, %llu no finite solution); largest "
+        "correction %.3f m\n",
         static_cast<unsigned long long>(g.windows), static_cast<unsigned long long>(g.accepted),
-        static_cast<unsigned long long>(g.refused_few_points + g.refused_gate),
+        static_cast<unsigned long long>(g.refused_few_points + g.refused_gate + g.refused_solve),
         static_cast<unsigned long long>(g.refused_few_points),
-        static_cast<unsigned long long>(g.refused_gate), g.max_correction_pos_m);
+        static_cast<unsigned long long>(g.refused_gate),
+        static_cast<unsigned long long>(g.refused_solve), g.max_correction_pos_m);
+    if (g.bad_covariance > 0)
+      std::printf(
+          "warning: %llu windows had a localization covariance that is not one (NaN or "
+          "a variance <= 0); the default sigmas were used there\n",
+          static_cast<unsigned long long>(g.bad_covariance));
   }
   std::printf("committed %zu version(s):", s.versions.size());
   for (auto v : s.versions) std::printf(" %lld", static_cast<long long>(v));
@@ -158,24 +165,30 @@ void RegisterStoreCommands(CLI::App& app) {
       ->check(CLI::IsMember({"ray", "beam"}))
       ->capture_default_str();
   ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
-  ingest->add_flag("--register", o->register_to_map,
-                   "align each window of pings to the store's map before integrating it, and "
-                   "correct the poses after it (gated by the localization's covariance)");
-  ingest->add_option("--registered-poses", o->registered_poses_path,
-                     "with --register: write the scans' corrected poses here (TUM)");
+  auto* reg_flag =
+      ingest->add_flag("--register", o->register_to_map,
+                       "align each window of pings to the store's map before integrating it, and "
+                       "correct the poses after it (gated by the localization's covariance)");
+  ingest
+      ->add_option("--registered-poses", o->registered_poses_path,
+                   "with --register: write the scans' corrected poses here (TUM)")
+      ->needs(reg_flag);
   ingest
       ->add_option("--register-window", o->registration.window_pings,
                    "with --register: pings aligned together")
+      ->needs(reg_flag)
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
   ingest
       ->add_option("--register-sigma", o->registration.point_sigma_m,
                    "with --register: sigma of one point-to-surface residual, metres")
+      ->needs(reg_flag)
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   ingest
       ->add_option("--register-walk", o->registration.q_pos_m,
                    "with --register: random walk of the correction, metres per sqrt(s)")
+      ->needs(reg_flag)
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   auto boresight = std::make_shared<std::string>();

@@ -72,9 +72,17 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
            {"min_quality", o.prep.min_quality}}}};
   if (o.register_to_map)
     j["registration"] = {{"window_pings", o.registration.window_pings},
+                         {"iterations", o.registration.iterations},
                          {"min_weight", o.registration.min_weight},
+                         {"max_abs_sdf_m", o.registration.max_abs_sdf_m},
+                         {"huber_m", o.registration.huber_m},
                          {"point_sigma_m", o.registration.point_sigma_m},
-                         {"gate_chi2", o.registration.gate_chi2}};
+                         {"min_points", o.registration.min_points},
+                         {"gate_chi2", o.registration.gate_chi2},
+                         {"q_pos_m", o.registration.q_pos_m},
+                         {"q_rot_rad", o.registration.q_rot_rad},
+                         {"default_sigma_pos_m", o.default_sigma_pos_m},
+                         {"default_sigma_rot_rad", o.default_sigma_rot_rad}};
   // Only when set, so that the parameters of a survey ingested without it stay as before.
   if (!o.prep.boresight_rad.isZero())
     j["scan_prep"]["boresight_deg"] = {o.prep.boresight_rad.x() * 180 / M_PI,
@@ -175,6 +183,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   // Versions written before the record range was kept resume after their data time.
   uint64_t resume_records = 0;
   double resume_after = -INFINITY;
+  json resume_registration;  // the registration's state after the last committed version
   for (const auto& v : *existing) {
     const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
     if (p.is_object() && p.value("log_complete", false)) {
@@ -182,9 +191,12 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       for (const auto& w : *existing) out.versions.push_back(w.id);
       return out;
     }
-    if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object())
-      resume_records = std::max(resume_records, p["log_scan_records"].value("to", uint64_t{0}));
-    else
+    if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object()) {
+      const uint64_t to = p["log_scan_records"].value("to", uint64_t{0});
+      if (to >= resume_records && p.contains("registration_state"))
+        resume_registration = p["registration_state"];
+      resume_records = std::max(resume_records, to);
+    } else
       resume_after = std::max(resume_after, v.data_t1_s);
   }
   std::shared_ptr<LocalizationResult> localization;
@@ -225,16 +237,29 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
           if (table->empty()) return fallback;
           auto it = std::lower_bound(table->begin(), table->end(), t,
                                      [](const PoseSigma& a, double x) { return a.t_s < x; });
-          if (it == table->end()) --it;
+          // The nearest sample.
+          if (it == table->end() || (it != table->begin() && t - (it - 1)->t_s < it->t_s - t)) --it;
           Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
           c.diagonal() << it->pos_m.cwiseAbs2(), it->rot_rad.cwiseAbs2();
           return c;
         };
       }
     }
-    registrar.emplace(o.registration, cov_at);
+    registrar.emplace(o.registration, cov_at, fallback);
+    // Resuming: from the state the interrupted run had committed, so that the versions
+    // are those an uninterrupted run gives.
+    if (resume_registration.is_object()) {
+      const auto c = resume_registration.value("c", std::vector<double>{});
+      const auto P = resume_registration.value("P", std::vector<double>{});
+      if (c.size() == 6 && P.size() == 36) {
+        registrar->Restore(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(c.data()),
+                           Eigen::Map<const Eigen::Matrix<double, 6, 6>>(P.data()),
+                           resume_registration.value("t_last", 0.0));
+      }
+    }
     if (!o.registered_poses_path.empty()) {
-      registered_out.open(o.registered_poses_path);
+      const bool resuming = resume_records > 0 || std::isfinite(resume_after);
+      registered_out.open(o.registered_poses_path, resuming ? std::ios::app : std::ios::trunc);
       if (!registered_out)
         return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
     }
@@ -308,6 +333,16 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     v.software = "strata 0.1.0";
     v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty(),
                                   v_records_from, records_to);
+    if (registrar) {
+      // Its state after this version: where a resumed ingest continues from.
+      json j = json::parse(v.parameters);
+      const auto& c = registrar->correction();
+      const auto& P = registrar->covariance();
+      j["registration_state"] = {{"c", std::vector<double>(c.data(), c.data() + 6)},
+                                 {"P", std::vector<double>(P.data(), P.data() + 36)},
+                                 {"t_last", registrar->last_time()}};
+      v.parameters = j.dump();
+    }
     v.calibration = CalibrationJson(header);
     v.pings = v_scans;
     v.points = prep.stats().kept - v_prep_start.kept;

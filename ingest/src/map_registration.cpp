@@ -77,8 +77,18 @@ class SurfaceSampler {
 
 }  // namespace
 
-MapRegistrar::MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at)
-    : o_(options), cov_at_(std::move(cov_at)) {}
+MapRegistrar::MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at,
+                           const Eigen::Matrix<double, 6, 6>& fallback)
+    : o_(options), cov_at_(std::move(cov_at)), fallback_(fallback) {}
+
+void MapRegistrar::Restore(const Eigen::Matrix<double, 6, 1>& c,
+                           const Eigen::Matrix<double, 6, 6>& P, double t_last) {
+  if (!c.allFinite() || !P.allFinite()) return;
+  c_ = c;
+  P_ = P;
+  t_last_ = t_last;
+  started_ = true;
+}
 
 Pose MapRegistrar::Corrected(const Pose& pose) const {
   Pose out;
@@ -94,7 +104,13 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
   const double t = scans.front().t_s;
   // The prior: the running correction's covariance grown since the last window, at most
   // the localization's own.
-  const Mat6 loc = ToWv(cov_at_(t));
+  Mat6 loc = ToWv(cov_at_(t));
+  if (!loc.allFinite() || !(loc.diagonal().array() > 0).all()) {
+    // A localization covariance that is not one (NaN, a zero or negative variance): the
+    // registration must not be switched off by it, nor made overconfident.
+    ++stats_.bad_covariance;
+    loc = ToWv(fallback_);
+  }
   if (!started_) {
     P_ = loc;
     started_ = true;
@@ -102,12 +118,24 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     const double dt = std::max(0.0, t - t_last_);
     P_.diagonal().head<3>().array() += o_.q_rot_rad * o_.q_rot_rad * dt;
     P_.diagonal().tail<3>().array() += o_.q_pos_m * o_.q_pos_m * dt;
-    if (P_.trace() > loc.trace()) P_ = loc;
+    // Knowing less than the localization itself (it improved: a fix came back, or the
+    // windows have not aligned for long): the localization is the better estimate, and
+    // the correction starts again from it. Keeping the old mean with the tighter
+    // covariance would gate out the windows that should undo it.
+    if (P_.trace() > loc.trace()) {
+      P_ = loc;
+      c_.setZero();
+    }
   }
   t_last_ = t;
   Mat6 P = P_;
   P.diagonal().array() += 1e-12;  // a zero covariance block must not make it singular
-  const Mat6 P_inv = P.inverse();
+  const Eigen::LDLT<Mat6> P_ldlt(P);
+  const Mat6 P_inv = P_ldlt.solve(Mat6::Identity());
+  if (P_ldlt.info() != Eigen::Success || !P_inv.allFinite()) {
+    ++stats_.refused_solve;
+    return;
+  }
 
   SurfaceSampler sampler(map, o_.min_weight);
   const double info = 1 / (o_.point_sigma_m * o_.point_sigma_m);
@@ -143,8 +171,8 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     A = H + P_inv;
     const Vec6 dx = A.ldlt().solve(-(g + P_inv * delta));
     if (!dx.allFinite()) {
-      used = 0;
-      break;
+      ++stats_.refused_solve;
+      return;
     }
     delta += dx;
     if (dx.tail<3>().norm() < 1e-4 && dx.head<3>().norm() < 1e-5) break;
@@ -157,11 +185,15 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     ++stats_.refused_gate;
     return;
   }
-  ++stats_.accepted;
   // The filter's update: the posterior of the step is that of the correction.
+  const Mat6 posterior = A.ldlt().solve(Mat6::Identity());
+  if (!posterior.allFinite()) {
+    ++stats_.refused_solve;
+    return;
+  }
+  ++stats_.accepted;
   c_ += delta;
-  P_ = A.inverse();
-  P_ = 0.5 * (P_ + P_.transpose());
+  P_ = 0.5 * (posterior + posterior.transpose());
   stats_.max_correction_pos_m = std::max(stats_.max_correction_pos_m, c_.tail<3>().norm());
   const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
   const Eigen::Quaterniond dq = Exp(w);

@@ -49,6 +49,11 @@ struct Motion {
   Eigen::Vector3d operator()(const Eigen::Vector3d& x) const { return R * (x - c) + c + v; }
 };
 
+Eigen::Quaterniond RotationOf(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  return a > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a)) : Eigen::Quaterniond::Identity();
+}
+
 /// `x` at `time` under the node motions (interpolated between its two nodes).
 Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Motion>& motion, double time,
                       const Eigen::Vector3d& x) {
@@ -244,11 +249,13 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
   const auto start = std::chrono::steady_clock::now();
   if (!(o.node_spacing_s > 0.05) || !(o.voxel_m > 0.01) || !(o.max_corr_dist_m > 0) ||
       o.iterations < 1 || o.normal_neighbours < 5 || !(o.huber_m > 0) || !(o.point_sigma_m > 0) ||
-      !(o.odo_sigma_pos_m > 0) || !(o.odo_sigma_rot_rad > 0))
+      !(o.odo_sigma_pos_m > 0) || !(o.odo_sigma_rot_rad > 0) ||
+      (o.estimate_boresight && !(o.boresight_sigma_rad > 0 && o.boresight_sigma_rad < 1)))
     return MakeError(ErrorCode::kInvalidArgument,
                      "slam: node spacing > 0.05 s, voxel > 0.01 m, a positive correspondence "
-                     "distance, Huber threshold and sigmas, >= 1 iteration and >= 5 normal "
-                     "neighbours are needed");
+                     "distance, Huber threshold and sigmas, >= 1 iteration, >= 5 normal "
+                     "neighbours and (with the boresight) a boresight sigma in (0, 1) rad "
+                     "are needed");
   if (poses.size() < 2 || poses.back_time() - poses.front_time() < o.node_spacing_s)
     return MakeError(ErrorCode::kInvalidArgument,
                      "slam: the trajectory is shorter than one node spacing");
@@ -386,18 +393,19 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
                      abs_r.end());
     it_rep.residual_median_m = abs_r[abs_r.size() / 2];
     // Outliers (a wall matched to the floor, a spike) are left out; Huber for the rest.
-    // Consecutive rows mostly involve the same (up to) four nodes: they are summed in a
-    // 24 x 24 block of those nodes, which is added to the sparse blocks only when the
-    // nodes change (a hash lookup per node pair and row was most of the solve's time).
+    // Consecutive rows mostly involve the same (up to) five nodes (four of the trajectory
+    // and the boresight): they are summed in a dense 30 x 30 block of those nodes, which
+    // is added to the sparse blocks only when the nodes change (a hash lookup per node
+    // pair and row was most of the solve's time).
     constexpr double kHuberK = 1.345;  // the usual Huber constant, in robust sigmas
-    using Mat24 = Eigen::Matrix<double, 6 * kRowNodes, 6 * kRowNodes>;
-    using Vec24 = Eigen::Matrix<double, 6 * kRowNodes, 1>;
+    using MatFrame = Eigen::Matrix<double, 6 * kRowNodes, 6 * kRowNodes>;
+    using VecFrame = Eigen::Matrix<double, 6 * kRowNodes, 1>;
     int frame[kRowNodes];
     int frame_n = 0;
-    Mat24 H_frame = Mat24::Zero();
-    Vec24 g_frame = Vec24::Zero();
+    MatFrame H_frame = MatFrame::Zero();
+    VecFrame g_frame = VecFrame::Zero();
     const auto flush = [&] {
-      const Mat24 full = H_frame.selfadjointView<Eigen::Upper>();
+      const MatFrame full = H_frame.selfadjointView<Eigen::Upper>();
       for (int x = 0; x < frame_n; ++x) {
         g.segment<6>(6 * frame[x]) += g_frame.segment<6>(6 * x);
         for (int y = 0; y < frame_n; ++y)
@@ -452,7 +460,7 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
         for (int x = 0; x < row.n; ++x) frame[x] = row.node[x], slot[x] = x;
         frame_n = row.n;
       }
-      Vec24 J = Vec24::Zero();
+      VecFrame J = VecFrame::Zero();
       for (int x = 0; x < row.n; ++x) J.segment<6>(6 * slot[x]) += row.j[x];
       H_frame.selfadjointView<Eigen::Upper>().rankUpdate(J, w);
       g_frame += (w * r0) * J;
@@ -513,7 +521,16 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
         for (size_t s = r.begin(); s != r.end(); ++s) {
           c.p[s] = Apply(nodes, motion, c.t[s], c.p[s]);
           c.o[s] = Apply(nodes, motion, c.t[s], c.o[s]);
-          if (KB >= 0) c.p[s] += (c.q[s].cast<double>() * bore_delta).cross(c.p[s] - c.o[s]);
+          if (KB < 0) continue;
+          // The body turns with its nodes; the beam from the sensor turns by the boresight
+          // step in the body frame: x = o + R Exp(d) R^T (x - o).
+          int a, b;
+          double ua, ub;
+          nodes.Weights(c.t[s], a, ua, b, ub);
+          const Eigen::Vector3d w = ua * delta[a].head<3>() + ub * delta[b].head<3>();
+          const Eigen::Quaterniond R = (RotationOf(w) * c.q[s].cast<double>()).normalized();
+          c.q[s] = R.cast<float>();
+          c.p[s] = c.o[s] + R * (RotationOf(bore_delta) * (R.conjugate() * (c.p[s] - c.o[s])));
         }
       });
     for (size_t s = 0; s < out_poses.size(); ++s) {

@@ -49,8 +49,8 @@ openvdb::Coord LeafOriginOfKey(uint64_t key) {
 
 /// A direct-mapped cache of recently seen keys: Insert(key) is false if the key is in it
 /// (seen recently: certainly a duplicate), else remembers it and is true. Used to keep
-/// duplicates out of key lists that are sorted and made unique afterwards; a key it
-/// forgets is only pushed twice.
+/// most duplicates out of key lists whose users tolerate the rest (a key it forgets is
+/// pushed again: touching a leaf twice, or a sort and unique, does no harm).
 class RecentKeys {
  public:
   RecentKeys() { slots_.fill(kEmpty); }
@@ -253,7 +253,11 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
         Ray& ray = *out++;
         const Eigen::Vector3d p = pf.cast<double>();
         const double r = (p - scan.origin_map).norm();
-        if (!p.allFinite() || !(r > vs)) {
+        // Points beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m) are not
+        // mapped: their tile and key would wrap.
+        constexpr double kMaxVoxels = double(Leaf::DIM) * (1 << 20) - 64;
+        if (!p.allFinite() || !(r > vs) || !((p / vs).cwiseAbs().maxCoeff() < kMaxVoxels) ||
+            !((scan.origin_map / vs).cwiseAbs().maxCoeff() < kMaxVoxels)) {
           ray.tx = kNoTile;
           continue;
         }

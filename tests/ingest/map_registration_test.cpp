@@ -57,10 +57,15 @@ void Window(bool textured, const Eigen::Vector3d& pose_error, std::vector<Prepar
   }
 }
 
-PoseCovAt Sigmas(double pos_m, double rot_rad) {
+Mat6 Diag(double pos_m, double rot_rad) {
   Mat6 c = Mat6::Zero();
   c.diagonal() << Eigen::Vector3d::Constant(pos_m * pos_m),
       Eigen::Vector3d::Constant(rot_rad * rot_rad);
+  return c;
+}
+
+PoseCovAt Sigmas(double pos_m, double rot_rad) {
+  const Mat6 c = Diag(pos_m, rot_rad);
   return [c](double) { return c; };
 }
 
@@ -70,7 +75,7 @@ TEST(MapRegistration, RecoversAKnownOffsetOverATexturedSurface) {
   std::vector<PreparedScan> scans;
   std::vector<Pose> poses;
   Window(true, error, scans, poses);
-  MapRegistrar reg({}, Sigmas(0.3, 0.01));
+  MapRegistrar reg({}, Sigmas(0.3, 0.01), Diag(0.1, 0.01));
   reg.Register(map, scans, poses);
   ASSERT_EQ(reg.stats().accepted, 1u);
   const Eigen::Vector3d v = reg.correction().tail<3>();
@@ -93,7 +98,7 @@ TEST(MapRegistration, OnAFlatFloorOnlyTheHeightMoves) {
   std::vector<PreparedScan> scans;
   std::vector<Pose> poses;
   Window(false, error, scans, poses);
-  MapRegistrar reg({}, Sigmas(0.5, 0.01));
+  MapRegistrar reg({}, Sigmas(0.5, 0.01), Diag(0.1, 0.01));
   reg.Register(map, scans, poses);
   ASSERT_EQ(reg.stats().accepted, 1u);
   const Eigen::Vector3d v = reg.correction().tail<3>();
@@ -111,7 +116,7 @@ TEST(MapRegistration, AStepBeyondTheCovarianceIsRefused) {
   std::vector<Pose> poses;
   Window(true, Eigen::Vector3d(0.0, 0.0, 0.3), scans, poses);  // 30 cm, sigma 3 cm
   const auto before = scans[0].points_map;
-  MapRegistrar reg({}, Sigmas(0.03, 0.001));
+  MapRegistrar reg({}, Sigmas(0.03, 0.001), Diag(0.03, 0.001));
   reg.Register(map, scans, poses);
   EXPECT_EQ(reg.stats().accepted, 0u);
   EXPECT_EQ(reg.stats().refused_gate, 1u);
@@ -123,6 +128,46 @@ TEST(MapRegistration, AStepBeyondTheCovarianceIsRefused) {
   Window(true, Eigen::Vector3d(200, 0, 0), away, away_poses);
   reg.Register(map, away, away_poses);
   EXPECT_EQ(reg.stats().refused_few_points, 1u);
+}
+
+TEST(MapRegistration, AnImprovedLocalizationRestartsTheCorrection) {
+  const auto map = Map(true);
+  // The localization's sigma is 0.3 m at first, then 1 cm (a fix came back).
+  double sigma = 0.3;
+  MapRegistrar reg(
+      {}, [&sigma](double) { return Diag(sigma, 0.01); }, Diag(0.1, 0.01));
+  std::vector<PreparedScan> scans;
+  std::vector<Pose> poses;
+  Window(true, Eigen::Vector3d(0.15, -0.10, 0.08), scans, poses);
+  reg.Register(map, scans, poses);
+  ASSERT_EQ(reg.stats().accepted, 1u);
+  ASSERT_GT(reg.correction().tail<3>().norm(), 0.1);
+  // Now the localization is right to 1 cm: the old correction is not kept.
+  sigma = 0.01;
+  std::vector<PreparedScan> good;
+  std::vector<Pose> good_poses;
+  Window(true, Eigen::Vector3d::Zero(), good, good_poses);
+  for (auto& s : good) s.t_s += 1000;
+  reg.Register(map, good, good_poses);
+  EXPECT_LT(reg.correction().tail<3>().norm(), 0.01);
+  EXPECT_LE(reg.covariance()(3, 3), 0.01 * 0.01);
+}
+
+TEST(MapRegistration, ACovarianceThatIsNotOneFallsBackToTheDefault) {
+  const auto map = Map(true);
+  Mat6 nan = Diag(0.3, 0.01);
+  nan(0, 0) = NAN;
+  MapRegistrar reg(
+      {}, [nan](double) { return nan; }, Diag(0.3, 0.01));
+  std::vector<PreparedScan> scans;
+  std::vector<Pose> poses;
+  const Eigen::Vector3d error(0.15, -0.10, 0.08);
+  Window(true, error, scans, poses);
+  reg.Register(map, scans, poses);
+  EXPECT_EQ(reg.stats().bad_covariance, 1u);
+  ASSERT_EQ(reg.stats().accepted, 1u);
+  EXPECT_LT((reg.correction().tail<3>() + error).norm(), 0.02);
+  EXPECT_TRUE(reg.covariance().allFinite());
 }
 
 }  // namespace

@@ -9,8 +9,9 @@
 ///   moves to x + w x (x - p) + v.
 /// - c is the state of a small Kalman filter over the survey: it starts at zero with the
 ///   localization's own covariance (the correction can be as large as the localization's
-///   error), and its covariance grows by `q_*` per second between windows (capped at the
-///   localization's).
+///   error), and its covariance grows by `q_*` per second between windows. Once it would
+///   exceed the localization's (the localization improved, or no window aligned for
+///   long), the correction restarts from zero with the localization's covariance.
 /// - A window (`window_pings` scans, prepared at the corrected poses) is aligned by
 ///   Gauss-Newton on the point-to-surface residuals r = sdf(x): the map's signed distance
 ///   and its gradient, trilinear over voxels that the map holds with weight >= `min_weight`
@@ -50,6 +51,9 @@ struct MapRegistrationStats {
   uint64_t accepted = 0;
   uint64_t refused_few_points = 0;  ///< too few soundings on the map's surface
   uint64_t refused_gate = 0;        ///< the step was beyond what the covariance allows
+  uint64_t refused_solve = 0;       ///< the normal equations gave no finite step
+  uint64_t bad_covariance = 0;      ///< windows whose localization covariance was not one
+                                    ///< (NaN, a variance <= 0): the fallback was used
   double max_correction_pos_m = 0;  ///< of the running correction
 };
 
@@ -58,7 +62,17 @@ using PoseCovAt = std::function<Eigen::Matrix<double, 6, 6>(double t_s)>;
 
 class MapRegistrar {
  public:
-  MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at);
+  /// `fallback` (order [x y z rx ry rz]) replaces a covariance from `cov_at` that is not
+  /// finite and positive.
+  MapRegistrar(MapRegistrationOptions options, PoseCovAt cov_at,
+               const Eigen::Matrix<double, 6, 6>& fallback);
+
+  /// Continues from a saved state (an interrupted ingest resuming): the correction, its
+  /// covariance and the time of the last window, as correction(), covariance(),
+  /// last_time() gave them.
+  void Restore(const Eigen::Matrix<double, 6, 1>& c, const Eigen::Matrix<double, 6, 6>& P,
+               double t_last);
+  double last_time() const { return t_last_; }
 
   /// The pose with the current correction applied.
   Pose Corrected(const Pose& pose) const;
@@ -77,6 +91,7 @@ class MapRegistrar {
  private:
   MapRegistrationOptions o_;
   PoseCovAt cov_at_;
+  Eigen::Matrix<double, 6, 6> fallback_;
   Eigen::Matrix<double, 6, 1> c_ = Eigen::Matrix<double, 6, 1>::Zero();  ///< [w v]
   Eigen::Matrix<double, 6, 6> P_ = Eigen::Matrix<double, 6, 6>::Zero();
   double t_last_ = 0;

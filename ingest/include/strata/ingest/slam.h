@@ -23,7 +23,8 @@
 /// 5. Optionally (`estimate_boresight`) one more unknown, a small rotation d of the
 ///    scanning sensor's mounting in the body frame, common to all scans: a sounding x of a
 ///    scan from origin o at body attitude R moves by (R d) x (x - o).
-/// 6. Sparse normal equations (SimplicialLDLT over 6K unknowns) solved, the correction
+/// 6. Sparse normal equations (SimplicialLDLT over 6K unknowns, 6(K+1) with the
+///    boresight) solved, the correction
 ///    applied, the correspondences found again; `iterations` times or until the update is
 ///    tiny.
 #pragma once
@@ -50,10 +51,13 @@ struct SlamOptions {
   double voxel_m = 0.4;          ///< per-pass subsampling
   double max_corr_dist_m = 1.0;  ///< correspondence search radius
   int normal_neighbours = 10;
-  double huber_m = 0.05;  ///< Huber threshold of the point-to-plane residual
+  /// Least Huber threshold of the point-to-plane residual; per pass pair it is
+  /// max(huber_m, 1.345 x that pair's robust sigma).
+  double huber_m = 0.05;
   /// Of one residual; above the sounding noise since neighbouring residuals are correlated.
   double point_sigma_m = 0.15;
-  /// Residuals beyond this many robust sigmas (1.4826 x median |r|) are left out.
+  /// Residuals beyond this many robust sigmas (1.4826 x median |r| of their pass pair, or
+  /// of all residuals for a pair with fewer than 200) are left out.
   double outlier_gate = 3.0;
   int iterations = 30;
   double min_update_m = 1e-3;  ///< stop when the largest node update moves less
