@@ -1,8 +1,14 @@
 // TSDF integration throughput on the bejanca survey (true poses), side by side:
-//   baseline: each point's ray marched voxel by voxel through the truncation band, one
-//             thread, one accessor, weighted average with a cap (the VDBFusion method);
-//   strata:   TsdfVolume::IntegrateRays in batches of kBatch pings, with and without the
-//             change-over-time carving band.
+//   vdbfusion: the loop of PRBonn/vdbfusion's VDBVolume::Integrate (the named peer): a
+//              DDA through every voxel of each point's truncation band, one thread, one
+//              accessor per grid, weighted average (here with a cap);
+//   stepped:   the simpler baseline of earlier sessions: the band sampled in steps of one
+//              voxel along the ray (fewer voxels, projective distance);
+//   strata:    TsdfVolume::IntegrateRays in batches of kBatch pings, with and without the
+//              change-over-time carving band, then the beam model.
+// Every integrator runs on memory the process has touched before (WarmUpMemory): on this
+// VM the first touch of fresh memory costs about 1.5 s per GB of kernel page clearing,
+// and whichever integrator ran first paid it (earlier sessions' baseline did).
 // Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
 //   TSDF_BENCH_NO_BEAM=1: skip the beam model (the slow one)
 #include <unistd.h>
@@ -11,6 +17,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
+#include <memory>
+
+#include <openvdb/math/DDA.h>
+#include <openvdb/math/Ray.h>
 
 #include "strata/huge_pages.h"
 #include "strata/ingest/log_reader.h"
@@ -27,7 +38,65 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-/// VDBFusion-style integration (PRBonn/vdbfusion VDBVolume::Integrate): march the band.
+/// Touches `bytes` of heap in leaf-sized blocks and frees them, so that the integrators
+/// measured after it all find memory the kernel has handed to the process before.
+double WarmUpMemory(size_t bytes) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<std::unique_ptr<float[]>> blocks(bytes / 2048);
+  for (auto& b : blocks) {
+    b.reset(new float[512]);
+    std::fill(b.get(), b.get() + 512, 0.5f);
+  }
+  blocks.clear();
+  return Seconds(t0);
+}
+
+/// The loop of PRBonn/vdbfusion VDBVolume::Integrate (src/vdbfusion/vdbfusion/
+/// VDBVolume.cpp): a ray in index space, openvdb::math::DDA through every voxel of the
+/// segment [r - trunc, r + trunc], the signed Euclidean distance from the voxel centre to
+/// the point, the weighting function called through a std::function (constant 1), unsafe
+/// accessors. One change: the weight is capped at w_max like strata's.
+void VdbFusionIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
+                        const std::vector<ingest::PreparedScan>& scans, float trunc, float w_max) {
+  const std::function<float(float)> weighting = [](float) { return 1.0f; };
+  const openvdb::math::Transform& xform = sdf.transform();
+  const double half = xform.voxelSize()[0] / 2.0;
+  auto acc = sdf.getUnsafeAccessor();
+  auto wacc = weights.getUnsafeAccessor();
+  for (const auto& scan : scans) {
+    const Eigen::Vector3d origin = scan.origin_map;
+    const openvdb::Vec3R eye(origin.x(), origin.y(), origin.z());
+    for (const auto& pf : scan.points_map) {
+      const Eigen::Vector3d point = pf.cast<double>();
+      const Eigen::Vector3d direction = point - origin;
+      openvdb::Vec3R dir(direction.x(), direction.y(), direction.z());
+      dir.normalize();
+      const auto depth = static_cast<float>(direction.norm());
+      const auto ray =
+          openvdb::math::Ray<float>(eye, dir, depth - trunc, depth + trunc).worldToIndex(sdf);
+      openvdb::math::DDA<decltype(ray)> dda(ray);
+      do {
+        const auto voxel = dda.voxel();
+        const openvdb::Vec3d c = xform.indexToWorld(voxel) + half;
+        const Eigen::Vector3d center(c.x(), c.y(), c.z());
+        const Eigen::Vector3d v_voxel_origin = center - origin, v_point_voxel = point - center;
+        const double proj = v_voxel_origin.dot(v_point_voxel);
+        const auto d = static_cast<float>(proj / std::abs(proj) * v_point_voxel.norm());
+        if (d > -trunc) {
+          const float tsdf = std::min(trunc, d);
+          const float weight = weighting(d);
+          const float last_weight = wacc.getValue(voxel);
+          const float last_tsdf = acc.getValue(voxel);
+          const float new_weight = weight + last_weight;
+          acc.setValue(voxel, (last_tsdf * last_weight + tsdf * weight) / new_weight);
+          wacc.setValue(voxel, std::min(new_weight, w_max));
+        }
+      } while (dda.step());
+    }
+  }
+}
+
+/// The stepped band march of earlier sessions' baseline.
 void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
                        const std::vector<ingest::PreparedScan>& scans, double vs, double trunc,
                        float w_max) {
@@ -91,18 +160,28 @@ int main(int argc, char** argv) {
   for (const auto& s : scans) points += s.points_map.size();
   std::printf("%s: %zu pings, %llu points; scan preparation (read + ray trace) %.2f s\n",
               scenario.c_str(), scans.size(), static_cast<unsigned long long>(points), t_prep);
+  std::printf("memory warm-up: 2 GB first touched in %.2f s\n", WarmUpMemory(size_t{2} << 30));
   std::printf("%-34s %10s %12s %14s %12s\n", "integrator (0.10 m / 0.50 m)", "seconds", "points/s",
               "active voxels", "bytes/voxel");
 
-  {
-    openvdb::initialize();
+  openvdb::initialize();
+  double t_peer = 0;
+  for (const bool stepped : {false, true}) {
     auto sdf = openvdb::FloatGrid::create(0.5f);
+    sdf->setTransform(openvdb::math::Transform::createLinearTransform(0.10));
     auto w = openvdb::FloatGrid::create(0.0f);
+    w->setTransform(openvdb::math::Transform::createLinearTransform(0.10));
     t0 = std::chrono::steady_clock::now();
-    BaselineIntegrate(*sdf, *w, scans, 0.10, 0.50, 64.0f);
+    if (stepped) {
+      BaselineIntegrate(*sdf, *w, scans, 0.10, 0.50, 64.0f);
+    } else {
+      VdbFusionIntegrate(*sdf, *w, scans, 0.50f, 64.0f);
+    }
     const double t = Seconds(t0);
+    if (!stepped) t_peer = t;
     const auto n = sdf->activeVoxelCount();
-    std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", "baseline (band march, 1 thread)", t,
+    std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n",
+                stepped ? "stepped band march (1 thread)" : "vdbfusion loop (DDA, 1 thread)", t,
                 points / t, static_cast<unsigned long long>(n),
                 double(sdf->memUsage() + w->memUsage()) / n);
   }
@@ -122,8 +201,8 @@ int main(int argc, char** argv) {
     const auto n = volume.ActiveVoxels();
     char name[64];
     std::snprintf(name, sizeof name, "strata rays, carve band %.1f m", band);
-    std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n", name, t, points / t,
-                static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n);
+    std::printf("%-34s %10.2f %12.0f %14llu %12.1f  (%.2fx vdbfusion)\n", name, t, points / t,
+                static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n, t_peer / t);
   }
   if (!std::getenv("TSDF_BENCH_NO_BEAM")) {
     // Beam model (cone of the ping's beam width), carve band on.

@@ -332,16 +332,36 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       }
     }
   });
-  // The leaves are made on this thread while the others sort the rays by tile (below):
-  // making them is the only topology change, and allocating on this thread was faster
-  // than from several. The keys need no sort: a leaf that exists is only looked up.
+  // Which of them are missing is asked in parallel (lookups only: the tree does not change
+  // until all are answered); most exist already, and looking them up one by one on a
+  // single thread was a quarter of the call. The missing ones are made on this thread
+  // while the others sort the rays by tile (below): making them is the only topology
+  // change. The keys need no sort (a duplicate is only looked up again), and the sdf and
+  // weight trees always have the same leaves.
+  std::vector<uint64_t> missing;
+  {
+    tbb::enumerable_thread_specific<std::vector<uint64_t>> found;
+    std::vector<const std::vector<uint64_t>*> lists;
+    for (const auto& keys : needed) lists.push_back(&keys);
+    tbb::parallel_for(size_t{0}, lists.size(), [&](size_t l) {
+      const auto& keys = *lists[l];
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, keys.size(), 4096), [&](const auto& range) {
+        auto acc = sdf_->getConstAccessor();
+        auto& out = found.local();
+        for (size_t i = range.begin(); i != range.end(); ++i) {
+          if (!acc.probeConstLeaf(LeafOriginOfKey(keys[i]))) out.push_back(keys[i]);
+        }
+      });
+    });
+    for (const auto& v : found) missing.insert(missing.end(), v.begin(), v.end());
+  }
   const auto make_leaves = [&] {
-    for (const auto& keys : needed) {
-      for (uint64_t key : keys) {
-        const openvdb::Coord origin = LeafOriginOfKey(key);
-        sdf_->tree().touchLeaf(origin);
-        weight_->tree().touchLeaf(origin);
-      }
+    auto sdf_acc = sdf_->getAccessor();
+    auto w_acc = weight_->getAccessor();
+    for (uint64_t key : missing) {
+      const openvdb::Coord origin = LeafOriginOfKey(key);
+      sdf_acc.touchLeaf(origin);
+      w_acc.touchLeaf(origin);
     }
   };
 

@@ -5,10 +5,15 @@
 /// touching them is ~200,000 page faults, which on this kind of virtual machine was a
 /// third of reconstructing a version (measured: 1.6-3.7 s without, 0.6-1.4 s with).
 /// Debian 12's kernel has THP in "madvise" mode, and glibc (2.35+) madvises its heap
-/// only when the tunable glibc.malloc.hugetlb=1 is set before the process starts. So a
-/// process that wants it re-executes itself once with the tunable added; an operator can
-/// set GLIBC_TUNABLES themselves (then nothing happens here), or STRATA_NO_HUGEPAGES=1
-/// to turn it off.
+/// only when the tunable glibc.malloc.hugetlb=1 is set before the process starts. That
+/// alone is not enough: the heap grows by sbrk in steps of 128 kB, and a huge page can
+/// only back a 2 MB range the heap already spans, so most faults still took 4 kB pages
+/// (measured: 781 MB of 2 kB buffers first touched in 0.9-1.4 s). With the heap grown
+/// 64 MB at a time (glibc.malloc.top_pad) the same takes 0.07 s; the pad is address
+/// space, touched only where used. So a process that wants it re-executes itself once
+/// with the tunables added; an operator can set GLIBC_TUNABLES themselves with
+/// glibc.malloc.hugetlb in it (then nothing happens here), or STRATA_NO_HUGEPAGES=1 to
+/// turn it off.
 #pragma once
 
 #include <unistd.h>
@@ -25,7 +30,7 @@ inline void ReexecWithHugePageMalloc(char** argv) {
   const char* current = std::getenv("GLIBC_TUNABLES");
   if (current && std::strstr(current, "glibc.malloc.hugetlb")) return;  // set (or done)
   std::string value = current && *current ? std::string(current) + ":" : std::string();
-  value += "glibc.malloc.hugetlb=1";
+  value += "glibc.malloc.hugetlb=1:glibc.malloc.top_pad=67108864";
   if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
   execv("/proc/self/exe", argv);  // on failure: go on as we are
 }
