@@ -268,6 +268,54 @@ TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
   EXPECT_TRUE(landed) << "no kill landed between versions " << k << " and " << k + 1;
 }
 
+TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadCommitted) {
+  // A second survey registered against the first one's map carries a correction from
+  // window to window. Killed between versions and run again, the ingest must continue
+  // from the correction of its last committed version (kept in that version's
+  // parameters), so that it commits exactly the versions of an uninterrupted run.
+  const std::vector<std::string> args = {"--version-every", "4", "--register"};
+  const std::string flags = " --version-every 4 --register";
+  CopyStore(BaseStore(), Path("ref"));
+  const size_t base = StoreVersions(Path("ref")).size();
+  const auto r = Strata("ingest " + SmallLogB() + " --store " + Path("ref") + flags);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  Reference ref(Path("ref"));
+  ASSERT_GE(ref.versions().size(), base + 6);
+  // The correction is not zero at some boundary, so a resume that dropped it would show.
+  bool carried = false;
+  for (size_t i = base; i < ref.versions().size(); ++i) {
+    const auto p = nlohmann::json::parse(ref.versions()[i].parameters);
+    for (double c : p.at("registration_state").at("c").get<std::vector<double>>())
+      carried |= c != 0.0;
+  }
+  ASSERT_TRUE(carried) << r.out;
+  const size_t k = base + (ref.versions().size() - base) / 2;
+  bool landed = false;
+  for (int attempt = 0; attempt < 5 && !landed; ++attempt) {
+    const std::string store = Path("store-" + std::to_string(attempt));
+    CopyStore(BaseStore(), store);
+    std::vector<std::string> cmd = {"ingest", SmallLogB(), "--store", store};
+    cmd.insert(cmd.end(), args.begin(), args.end());
+    std::vector<strata::mapping::VersionRecord> seen;
+    const pid_t pid = Spawn(cmd);
+    KillWhen(
+        pid, [&] { return StoreVersions(store).size() >= k; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (seen.size() <= base || seen.size() >= ref.versions().size()) continue;  // missed
+    landed = true;
+    const auto again = Strata("ingest " + SmallLogB() + " --store " + store + flags);
+    ASSERT_EQ(again.exit_code, 0) << again.out;
+    ExpectStillThere(seen, store, "resumed");
+    ref.Check(store, /*complete=*/true, /*grids=*/false,
+              "registered ingest resumed after version " + std::to_string(seen.back().id));
+    // The parameters too: the registration state of every version as in the reference.
+    const auto got = StoreVersions(store);
+    for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
+      EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
+  }
+  EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
+}
+
 TEST_F(IngestBadInput, PingsWithZeroAndAHundredThousandBeams) {
   Log log = ReadLog(SmallLog());
   const size_t at = Pings(log)[Pings(log).size() / 2];
