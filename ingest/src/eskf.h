@@ -8,6 +8,8 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
+#include "rotation.h"
+
 namespace strata::ingest::eskf {
 
 using Vec3 = Eigen::Vector3d;
@@ -18,25 +20,9 @@ using Mat15 = Eigen::Matrix<double, 15, 15>;
 // Error-state layout.
 constexpr int kP = 0, kV = 3, kTh = 6, kBa = 9, kBg = 12;
 
-inline Mat3 Skew(const Vec3& v) {
-  Mat3 m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
-inline Quat ExpQ(const Vec3& th) {
-  const double a = th.norm();
-  if (a < 1e-12) return Quat(1, 0.5 * th.x(), 0.5 * th.y(), 0.5 * th.z()).normalized();
-  return Quat(Eigen::AngleAxisd(a, th / a));
-}
-
-inline Vec3 LogQ(Quat q) {
-  if (q.w() < 0) q.coeffs() = -q.coeffs();
-  const Vec3 v = q.vec();
-  const double s = v.norm();
-  if (s < 1e-12) return 2 * v;
-  return 2 * std::atan2(s, q.w()) * v / s;
-}
+using rotation::ExpQ;
+using rotation::LogQ;
+using rotation::Skew;
 
 inline double WrapPi(double a) { return std::remainder(a, 2 * M_PI); }
 

@@ -235,12 +235,9 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
         auto table = std::make_shared<std::vector<PoseSigma>>(std::move(*sigmas));
         cov_at = [table, fallback](double t) {
           if (table->empty()) return fallback;
-          auto it = std::lower_bound(table->begin(), table->end(), t,
-                                     [](const PoseSigma& a, double x) { return a.t_s < x; });
-          // The nearest sample.
-          if (it == table->end() || (it != table->begin() && t - (it - 1)->t_s < it->t_s - t)) --it;
+          const PoseSigma s = SigmaAt(*table, t, PoseSigma{});
           Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
-          c.diagonal() << it->pos_m.cwiseAbs2(), it->rot_rad.cwiseAbs2();
+          c.diagonal() << s.pos_m.cwiseAbs2(), s.rot_rad.cwiseAbs2();
           return c;
         };
       }

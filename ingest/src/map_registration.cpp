@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "rotation.h"
+
 namespace strata::ingest {
 
 namespace {
@@ -21,11 +23,6 @@ Mat6 ToWv(const Mat6& cov_xyz_rot) {
   for (int r = 0; r < 6; ++r)
     for (int c = 0; c < 6; ++c) out(r, c) = cov_xyz_rot(perm.indices()(r), perm.indices()(c));
   return out;
-}
-
-Eigen::Quaterniond Exp(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  return a > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a)) : Eigen::Quaterniond::Identity();
 }
 
 /// The map's signed distance at x and its gradient, trilinear over the eight voxels
@@ -93,7 +90,7 @@ void MapRegistrar::Restore(const Eigen::Matrix<double, 6, 1>& c,
 Pose MapRegistrar::Corrected(const Pose& pose) const {
   Pose out;
   out.p_map = pose.p_map + c_.tail<3>();
-  out.q_map_body = (Exp(c_.head<3>()) * pose.q_map_body).normalized();
+  out.q_map_body = (rotation::ExpQ(c_.head<3>()) * pose.q_map_body).normalized();
   return out;
 }
 
@@ -196,7 +193,7 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
   P_ = 0.5 * (posterior + posterior.transpose());
   stats_.max_correction_pos_m = std::max(stats_.max_correction_pos_m, c_.tail<3>().norm());
   const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
-  const Eigen::Quaterniond dq = Exp(w);
+  const Eigen::Quaterniond dq = rotation::ExpQ(w);
   for (size_t s = 0; s < scans.size(); ++s) {
     const Eigen::Vector3d p = poses[s].p_map;
     for (Eigen::Vector3f& xf : scans[s].points_map) {

@@ -5,6 +5,7 @@
 #include <optional>
 #include <unordered_set>
 
+#include "rotation.h"
 #include "strata/ingest/log_reader.h"
 
 namespace strata::ingest {
@@ -22,8 +23,8 @@ ScanPreparer::ScanPreparer(const proto::LogHeader& header, ScanPrepConfig config
     const auto& q = e.q_body_sensor();
     Eigen::Quaterniond qq(q.w(), q.x(), q.y(), q.z());
     if (qq.norm() < 1e-6) qq = Eigen::Quaterniond::Identity();  // unset = identity
-    const double angle = config_.boresight_rad.norm();
-    if (angle > 0) qq = Eigen::AngleAxisd(angle, config_.boresight_rad / angle) * qq.normalized();
+    if (config_.boresight_rad.norm() > 0)
+      qq = rotation::ExpQ(config_.boresight_rad) * qq.normalized();
     mounts_[e.sensor()] = {Eigen::Vector3d(t.x(), t.y(), t.z()), qq.normalized()};
   }
 }

@@ -4,6 +4,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include "rotation.h"
 #include "slam_pass_cloud.h"
 
 #include <Eigen/Dense>
@@ -44,18 +45,10 @@ struct Motion {
   Eigen::Matrix3d R;
   Eigen::Vector3d c, v;
   Motion(const Vec6& d, const Eigen::Vector3d& centre) : c(centre), v(d.tail<3>()) {
-    const Eigen::Vector3d w = d.head<3>();
-    const double angle = w.norm();
-    R = angle > 0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix()
-                  : Eigen::Matrix3d::Identity();
+    R = rotation::ExpQ(d.head<3>()).toRotationMatrix();
   }
   Eigen::Vector3d operator()(const Eigen::Vector3d& x) const { return R * (x - c) + c + v; }
 };
-
-Eigen::Quaterniond RotationOf(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  return a > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(a, w / a)) : Eigen::Quaterniond::Identity();
-}
 
 /// `x` at `time` under the node motions (interpolated between its two nodes).
 Eigen::Vector3d Apply(const Nodes& nodes, const std::vector<Motion>& motion, double time,
@@ -97,22 +90,6 @@ Vec6 Jac(const Eigen::Vector3d& x, const Eigen::Vector3d& c, const Eigen::Vector
   return v;
 }
 
-PoseSigma SigmaAt(const std::vector<PoseSigma>& s, double t, const PoseSigma& def) {
-  if (s.empty()) return def;
-  auto it = std::lower_bound(s.begin(), s.end(), t,
-                             [](const PoseSigma& a, double time) { return a.t_s < time; });
-  if (it == s.begin()) return s.front();
-  if (it == s.end()) return s.back();
-  const PoseSigma& b = *it;
-  const PoseSigma& a = *(it - 1);
-  const double u = b.t_s > a.t_s ? (t - a.t_s) / (b.t_s - a.t_s) : 0;
-  PoseSigma out;
-  out.t_s = t;
-  out.pos_m = (1 - u) * a.pos_m + u * b.pos_m;
-  out.rot_rad = (1 - u) * a.rot_rad + u * b.rot_rad;
-  return out;
-}
-
 /// Per pass: one point per voxel (the first), so that dense passes do not dominate.
 PassCloud Subsample(const TimedPoints& in, double voxel, const PoseTrajectory& poses) {
   PassCloud out;
@@ -139,6 +116,22 @@ PassCloud Subsample(const TimedPoints& in, double voxel, const PoseTrajectory& p
 }
 
 }  // namespace
+
+PoseSigma SigmaAt(const std::vector<PoseSigma>& s, double t, const PoseSigma& def) {
+  if (s.empty()) return def;
+  auto it = std::lower_bound(s.begin(), s.end(), t,
+                             [](const PoseSigma& a, double time) { return a.t_s < time; });
+  if (it == s.begin()) return s.front();
+  if (it == s.end()) return s.back();
+  const PoseSigma& b = *it;
+  const PoseSigma& a = *(it - 1);
+  const double u = b.t_s > a.t_s ? (t - a.t_s) / (b.t_s - a.t_s) : 0;
+  PoseSigma out;
+  out.t_s = t;
+  out.pos_m = (1 - u) * a.pos_m + u * b.pos_m;
+  out.rot_rad = (1 - u) * a.rot_rad + u * b.rot_rad;
+  return out;
+}
 
 Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajectory& poses,
                                 const SlamOptions& o) {
@@ -424,9 +417,9 @@ Result<SlamResult> CorrectDrift(const std::string& log_path, const PoseTrajector
           double ua, ub;
           nodes.Weights(c.t[s], a, ua, b, ub);
           const Eigen::Vector3d w = ua * delta[a].head<3>() + ub * delta[b].head<3>();
-          const Eigen::Quaterniond R = (RotationOf(w) * c.q[s].cast<double>()).normalized();
+          const Eigen::Quaterniond R = (rotation::ExpQ(w) * c.q[s].cast<double>()).normalized();
           c.q[s] = R.cast<float>();
-          c.p[s] = c.o[s] + R * (RotationOf(bore_delta) * (R.conjugate() * (c.p[s] - c.o[s])));
+          c.p[s] = c.o[s] + R * (rotation::ExpQ(bore_delta) * (R.conjugate() * (c.p[s] - c.o[s])));
         }
       });
     for (size_t s = 0; s < out_poses.size(); ++s) {

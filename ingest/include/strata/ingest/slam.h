@@ -111,6 +111,10 @@ struct SlamResult {
 /// 6x6 over [x y z rx ry rz]) as sigmas. Errors: kIo, kInvalidArgument naming the line.
 Result<std::vector<PoseSigma>> ReadCovSigmas(const std::string& path);
 
+/// The sigmas at time t, interpolated between the samples of `s` (sorted by time; the
+/// first or last beyond them), `def` if there are none.
+PoseSigma SigmaAt(const std::vector<PoseSigma>& s, double t, const PoseSigma& def);
+
 /// Corrects `poses` against the soundings of the log at `log_path`. Errors: the log's,
 /// kInvalidArgument for options out of range or a trajectory that does not cover the log's
 /// scans, kNotFound when no two passes overlap.
