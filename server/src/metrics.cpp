@@ -100,6 +100,11 @@ void Metrics::SetIngestLag(double seconds) {
   ingest_lag_s_ = seconds;
 }
 
+void Metrics::AddPendingIngests(int64_t delta) {
+  std::lock_guard lock(mutex_);
+  ingests_pending_ += delta;
+}
+
 std::string Metrics::Text() const {
   std::lock_guard lock(mutex_);
   std::string out;
@@ -148,6 +153,9 @@ std::string Metrics::Text() const {
   Family(out, "strata_ingest_lag_seconds", "gauge",
          "Now minus the data time of the newest committed record, seconds.");
   out += "strata_ingest_lag_seconds " + FormatDouble(ingest_lag_s_) + "\n";
+  Family(out, "strata_ingests_pending", "gauge",
+         "POSTed logs accepted and not yet answered (queued or being ingested).");
+  out += "strata_ingests_pending " + std::to_string(ingests_pending_) + "\n";
   return out;
 }
 

@@ -165,6 +165,7 @@ void SharedState::SubmitIngest(const std::string& path, std::function<void(HttpR
     return;
   }
   ingest_queue_.emplace_back(path, std::move(done));
+  metrics.AddPendingIngests(1);
   ingest_cv_.notify_all();
 }
 
@@ -211,6 +212,7 @@ void SharedState::IngestLoop() {
       metrics.IncIngest("ok", r->scans);
     }
     job.second(std::move(res));
+    metrics.AddPendingIngests(-1);
     std::lock_guard lock(ingest_mu_);
     ingest_busy_ = false;
     ingest_cv_.notify_all();

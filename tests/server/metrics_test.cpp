@@ -80,6 +80,7 @@ TEST(Metrics, EmptyRegistryIsValid) {
   EXPECT_EQ(e.types.at("strata_ws_clients"), "gauge");
   EXPECT_EQ(e.Value("strata_ws_clients"), 0);
   EXPECT_EQ(e.Value("strata_ingest_lag_seconds"), 0);
+  EXPECT_EQ(e.Value("strata_ingests_pending"), 0);
 }
 
 TEST(Metrics, RequestsLatencyAndBytes) {
@@ -143,7 +144,12 @@ TEST(Metrics, GaugesAndCounters) {
   m.IncWsMessages("pose");
   m.IncIngest("ok", 100);
   m.IncIngest("corrupt");
+  m.AddPendingIngests(1);
+  m.AddPendingIngests(1);
+  m.AddPendingIngests(-1);
   const Exposition e = Parse(m.Text());
+  EXPECT_EQ(e.Value("strata_ingests_pending"), 1);
+  EXPECT_EQ(e.types.at("strata_ingests_pending"), "gauge");
   EXPECT_EQ(e.Value("strata_ws_clients"), 3);
   EXPECT_EQ(e.Value("strata_ingest_lag_seconds"), 1.5);
   EXPECT_EQ(e.Value("strata_ws_messages_total{type=\"version\"}"), 2);

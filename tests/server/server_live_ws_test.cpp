@@ -230,7 +230,16 @@ TEST_F(LiveServer, StopFinishesAnInFlightIngestAndClosesIdleConnections) {
     Response r = busy.Read(&e);
     return std::pair{std::chrono::steady_clock::now(), e ? -1 : r.result_int()};
   });
-  std::this_thread::sleep_for(300ms);  // the upload is in, the ingest under way
+  // Stop once the upload is in and the ingest accepted (a fixed wait was too short for
+  // the upload under the sanitizers on a loaded machine: Stop then refused it with 503).
+  {
+    Client probe(port);
+    const auto deadline = std::chrono::steady_clock::now() + 60s;
+    while (probe.Get("/metrics").body().find("\nstrata_ingests_pending 1") == std::string::npos) {
+      ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the ingest was never accepted";
+      std::this_thread::sleep_for(20ms);
+    }
+  }
   const auto stop_at = std::chrono::steady_clock::now();
   std::thread stopper([&] { server->Stop(); });
   stopper.join();

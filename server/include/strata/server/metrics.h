@@ -10,6 +10,8 @@
 ///   - strata_ws_messages_total{type}                      counter (messages sent)
 ///   - strata_ingest_records_total{result}                 counter
 ///   - strata_ingest_lag_seconds                           gauge
+///   - strata_ingests_pending                              gauge (POSTed logs queued or
+///                                                         being ingested)
 ///
 /// Labels must have bounded cardinality: `route` is a route template such as
 /// "/tiles/dem/{z}/{x}/{y}" (never a raw path; unmatched requests use a fixed label
@@ -57,6 +59,8 @@ class Metrics {
   /// Sets the ingest lag: now minus the data time of the newest committed record,
   /// seconds.
   void SetIngestLag(double seconds);
+  /// Counts a POSTed log accepted for ingest (+1) or answered (-1).
+  void AddPendingIngests(int64_t delta);
 
   /// All series in the exposition format, each family with # HELP and # TYPE lines,
   /// label values escaped, series sorted by label.
@@ -77,6 +81,7 @@ class Metrics {
   Counters ws_messages_, ingest_;                     // guarded by mutex_
   int64_t ws_clients_ = 0;                            // guarded by mutex_
   double ingest_lag_s_ = 0;                           // guarded by mutex_
+  int64_t ingests_pending_ = 0;                       // guarded by mutex_
 };
 
 }  // namespace strata::server
