@@ -15,100 +15,25 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "tsdf_traverse.h"
+
 namespace strata::mapping {
 namespace {
 
-using Leaf = openvdb::FloatGrid::TreeType::LeafNodeType;
-static_assert(Leaf::DIM == 8, "leaf origins are taken with & ~7");
+using detail::LeafCoordToOrigin;
+using detail::LeafKey;
+using detail::LeafOriginOfKey;
+using detail::RecentKeys;
+using detail::Traverse;
+using Leaf = detail::Leaf;
+
 /// Beam sub-rays go out to this many voxels from the axis (a footprint of 129 x 129 voxels).
 constexpr int kMaxSubrayIndex = 64;
-
-/// Leaf origin as one sortable integer: 21 bits per axis of coord >> 3, offset to be
-/// non-negative (covers +-8.4e6 voxels, 840 km at 0.1 m). Ordered like LeafLess.
-uint64_t LeafKey(const openvdb::Coord& c) {
-  constexpr int64_t kBias = int64_t{1} << 20;
-  const auto part = [](int v) {
-    return static_cast<uint64_t>((int64_t{v} >> 3) + kBias) & 0x1FFFFF;
-  };
-  return part(c.x()) << 42 | part(c.y()) << 21 | part(c.z());
-}
-
-/// Origin (first voxel) of the leaf with leaf-resolution coordinates `leaf`.
-openvdb::Coord LeafCoordToOrigin(const openvdb::Coord& leaf) {
-  constexpr int n = Leaf::DIM;
-  return {leaf.x() * n, leaf.y() * n, leaf.z() * n};
-}
-
-openvdb::Coord LeafOriginOfKey(uint64_t key) {
-  constexpr int64_t kBias = int64_t{1} << 20;
-  const auto axis = [](uint64_t v) {
-    return static_cast<int>((static_cast<int64_t>(v & 0x1FFFFF) - kBias) * 8);
-  };
-  return {axis(key >> 42), axis(key >> 21), axis(key)};
-}
-
-/// A direct-mapped cache of recently seen keys: Insert(key) is false if the key is in it
-/// (seen recently: certainly a duplicate), else remembers it and is true. Used to keep
-/// most duplicates out of key lists whose users tolerate the rest (a key it forgets is
-/// pushed again: touching a leaf twice, or a sort and unique, does no harm).
-class RecentKeys {
- public:
-  RecentKeys() { slots_.fill(kEmpty); }
-  bool Insert(uint64_t key) {
-    uint64_t& slot = slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)];
-    if (slot == key) return false;
-    slot = key;
-    return true;
-  }
-
- private:
-  static constexpr int kBits = 12;
-  static constexpr uint64_t kEmpty = ~uint64_t{0};  // never a LeafKey (63 bits used)
-  std::array<uint64_t, size_t{1} << kBits> slots_;
-};
 
 bool LeafLess(const openvdb::Coord& a, const openvdb::Coord& b) {
   if (a.x() != b.x()) return a.x() < b.x();
   if (a.y() != b.y()) return a.y() < b.y();
   return a.z() < b.z();
-}
-
-/// Amanatides & Woo (1987) traversal of the segment [s0, s1] of the ray o + s u (metres)
-/// through cells of size `vs`, cell i spanning [i - shift, i + 1 - shift) in units of vs;
-/// calls f(ijk) per cell and stops early if f returns false. Voxels: shift 0.5 (OpenVDB
-/// voxel centres at integers). Leaves of 8 voxels: size 8 vs, shift 0.5 / 8.
-template <class F>
-void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1, double vs,
-              F&& f, double shift = 0.5) {
-  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(shift);
-  openvdb::Coord ijk(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
-                     static_cast<int>(std::floor(q0.z())));
-  int step[3];
-  double t_max[3], t_delta[3];
-  for (int a = 0; a < 3; ++a) {
-    if (u[a] > 0) {
-      step[a] = 1;
-      t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
-      t_delta[a] = vs / u[a];
-    } else if (u[a] < 0) {
-      step[a] = -1;
-      t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
-      t_delta[a] = -vs / u[a];
-    } else {
-      step[a] = 0;
-      t_max[a] = INFINITY;
-      t_delta[a] = INFINITY;
-    }
-  }
-  double t = s0;
-  while (t <= s1) {
-    if (!f(ijk)) return;
-    const int a =
-        t_max[0] < t_max[1] ? (t_max[0] < t_max[2] ? 0 : 2) : (t_max[1] < t_max[2] ? 1 : 2);
-    t = t_max[a];
-    t_max[a] += t_delta[a];
-    ijk[a] += step[a];
-  }
 }
 
 }  // namespace
