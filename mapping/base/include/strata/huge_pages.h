@@ -8,9 +8,10 @@
 /// only when the tunable glibc.malloc.hugetlb=1 is set before the process starts. That
 /// alone is not enough: the heap grows by sbrk in steps of 128 kB, and a huge page can
 /// only back a 2 MB range the heap already spans, so most faults still took 4 kB pages
-/// (measured: 781 MB of 2 kB buffers first touched in 0.9-1.4 s). With the heap grown
-/// 64 MB at a time (glibc.malloc.top_pad) the same takes 0.07 s; the pad is address
-/// space, touched only where used. So a process that wants it re-executes itself once
+/// (measured: 781 MB of 2 kB buffers first touched in 0.34-1.36 s). With the heap grown
+/// 64 MB at a time (glibc.malloc.top_pad) the same took 0.07-0.26 s (BENCHMARKS.md, TSDF
+/// integration, session 9); the pad is address space, touched only where used (ingest's
+/// peak RSS 1.195 GB without, 1.198 GB with). So a process that wants it re-executes itself once
 /// with the tunables added; an operator can set GLIBC_TUNABLES themselves with
 /// glibc.malloc.hugetlb in it (then nothing happens here), or STRATA_NO_HUGEPAGES=1 to
 /// turn it off.
