@@ -130,7 +130,12 @@ void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
 
 }  // namespace
 
-constexpr size_t kBatch = 600;  // pings per integration call (one minute of data)
+// Pings per integration call: one minute of data (ingest's default batch_pings);
+// TSDF_BENCH_BATCH=N overrides it.
+const size_t kBatch = [] {
+  const char* e = std::getenv("TSDF_BENCH_BATCH");
+  return e && std::atol(e) > 0 ? static_cast<size_t>(std::atol(e)) : size_t{600};
+}();
 
 int main(int argc, char** argv) {
   strata::ReexecWithHugePageMalloc(argv);

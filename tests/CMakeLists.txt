@@ -1,11 +1,17 @@
 include(GoogleTest)
 
 # One test binary per module (STYLE.md section 8).
+# Sanitized builds (preset asan) run the simulated surveys several times slower.
+set(STRATA_TEST_TIMEOUT 300)
+if(CMAKE_CXX_FLAGS MATCHES "sanitize=address")
+  set(STRATA_TEST_TIMEOUT 1200)
+endif()
+
 function(strata_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main strata_warnings)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${STRATA_TEST_TIMEOUT})
 endfunction()
 
 strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)

@@ -115,6 +115,9 @@ void ScanPreparer::PrepareMultibeam(const proto::MultibeamPing& ping, const Eige
                                     const Eigen::Quaterniond& q_map_sonar, PreparedScan& out) {
   const int n = ping.across_angle_rad_size();
   stats_.beams += n;
+  // At most one point per beam: no reallocations while a batch of pings is held.
+  out.points_map.reserve(out.points_map.size() + size_t(n));
+  out.range_m.reserve(out.range_m.size() + size_t(n));
   out.beam_width_rad = std::max(ping.tx_beam_width_rad(), ping.rx_beam_width_rad());
   const bool has_range = ping.range_m_size() == n;
   const bool has_twtt = ping.two_way_travel_time_s_size() == n;

@@ -45,16 +45,27 @@ std::vector<std::string> EncodeLeaves(const TsdfVolume& volume,
   return out;
 }
 
-Digest DeltaHash(const std::vector<std::string>& records) {
-  // SHA-256 of the concatenation, fed record by record.
-  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
-  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
-  for (const auto& r : records) EVP_DigestUpdate(ctx, r.data(), r.size());
+DeltaHasher::DeltaHasher() : ctx_(EVP_MD_CTX_new()) {
+  EVP_DigestInit_ex(ctx_, EVP_sha256(), nullptr);
+}
+DeltaHasher::~DeltaHasher() { EVP_MD_CTX_free(ctx_); }
+
+void DeltaHasher::Add(const std::vector<std::string>& records) {
+  for (const auto& r : records) EVP_DigestUpdate(ctx_, r.data(), r.size());
+}
+
+Digest DeltaHasher::Finish() {
   Digest d{};
   unsigned int len = 0;
-  EVP_DigestFinal_ex(ctx, d.data(), &len);
-  EVP_MD_CTX_free(ctx);
+  EVP_DigestFinal_ex(ctx_, d.data(), &len);
   return d;
+}
+
+Digest DeltaHash(const std::vector<std::string>& records) {
+  // SHA-256 of the concatenation, fed record by record.
+  DeltaHasher h;
+  h.Add(records);
+  return h.Finish();
 }
 
 openvdb::Coord RecordOrigin(const std::string& r) {

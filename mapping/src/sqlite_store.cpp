@@ -72,22 +72,6 @@ class SqliteStore final : public Store {
     v.id = last->empty() ? 1 : last->back().id + 1;
     v.parent = last->empty() ? 0 : last->back().id;
     if (!last->empty()) parent_hash = last->back().hash;
-    const std::vector<std::string> records = EncodeLeaves(volume, changes.leaves);
-    v.leaves = records.size();
-    v.delta_hash = DeltaHash(records);
-    for (auto& t : tiles) {
-      t.version = v.id;
-      t.hash = Sha256(t.data.data(), t.data.size());
-    }
-    v.tiles_hash = TilesHash(tiles);
-    if (!changes.bbox.empty()) {
-      const auto& b = changes.bbox;
-      v.bbox = {b.min().x(), b.min().y(), b.min().z(), b.max().x(), b.max().y(), b.max().z()};
-    }
-    v.hash = ComputeVersionHash(parent_hash, v);
-    auto sig = key_->Sign(std::string(v.hash.begin(), v.hash.end()));
-    if (!sig) return sig.error();
-    v.signature = *sig;
 
     // Errors name the store and the version: "store DIR: cannot commit version N: ...".
     const std::string doing = "cannot commit version " + std::to_string(v.id);
@@ -99,6 +83,26 @@ class SqliteStore final : public Store {
       return InStore(e, doing, rc);
     };
     auto fail = [&](const std::string& what) { return fail_with(SqlError(db_, what)); };
+    // The delta's rows go in first, hashed as they are written: the version's row needs
+    // the hash, and the transaction makes the order invisible.
+    DeltaHasher delta;
+    if (auto r = InsertLeafChunks("deltas", v.id, volume, changes.leaves, &delta); !r)
+      return fail_with(r.error());
+    v.leaves = changes.leaves.size();
+    v.delta_hash = delta.Finish();
+    for (auto& t : tiles) {
+      t.version = v.id;
+      t.hash = Sha256(t.data.data(), t.data.size());
+    }
+    v.tiles_hash = TilesHash(tiles);
+    if (!changes.bbox.empty()) {
+      const auto& b = changes.bbox;
+      v.bbox = {b.min().x(), b.min().y(), b.min().z(), b.max().x(), b.max().y(), b.max().z()};
+    }
+    v.hash = ComputeVersionHash(parent_hash, v);
+    auto sig = key_->Sign(std::string(v.hash.begin(), v.hash.end()));
+    if (!sig) return fail_with(sig.error());
+    v.signature = *sig;
     {
       Stmt st(db_, "INSERT INTO versions VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
       if (!st) return fail("prepare version insert");
@@ -127,18 +131,10 @@ class SqliteStore final : public Store {
                         SQLITE_TRANSIENT);
       if (sqlite3_step(st.s) != SQLITE_DONE) return fail("insert version " + std::to_string(v.id));
     }
-    if (auto r = InsertLeaves("deltas", v.id, records); !r) return fail_with(r.error());
     if (auto r = sqlite_tiles::Insert(db_, v.id, tiles); !r) return fail_with(r.error());
     if (site_.checkpoint_every > 0 && v.id % site_.checkpoint_every == 0) {
-      // In chunks: a whole bejanca checkpoint as records would be ~700 MB at once.
-      const std::vector<openvdb::Coord> all = volume.AllLeaves();
-      for (size_t i = 0; i < all.size(); i += 8192) {
-        const std::vector<openvdb::Coord> chunk(
-            all.begin() + static_cast<std::ptrdiff_t>(i),
-            all.begin() + static_cast<std::ptrdiff_t>(std::min(all.size(), i + 8192)));
-        if (auto r = InsertLeaves("checkpoints", v.id, EncodeLeaves(volume, chunk)); !r)
-          return fail_with(r.error());
-      }
+      if (auto r = InsertLeafChunks("checkpoints", v.id, volume, volume.AllLeaves(), nullptr); !r)
+        return fail_with(r.error());
     }
     if (sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
     return v;
@@ -204,6 +200,23 @@ class SqliteStore final : public Store {
   /// The newest version (empty if none): one row, not the whole table.
   Result<std::vector<VersionRecord>> Latest() const {
     return Query("SELECT * FROM versions ORDER BY id DESC LIMIT 1", "");
+  }
+
+  /// Inserts the records of `leaves` (sorted) into `table`, 2,048 (8.5 MB) at a time,
+  /// adding them to `hasher` if given. Whole, a 300 s version's delta of `bejanca` is
+  /// ~240 MB of records and a checkpoint ~700 MB, beside the volume itself.
+  Result<void> InsertLeafChunks(const char* table, int64_t version, const TsdfVolume& volume,
+                                const std::vector<openvdb::Coord>& leaves, DeltaHasher* hasher) {
+    constexpr size_t kChunk = 2048;
+    for (size_t i = 0; i < leaves.size(); i += kChunk) {
+      const std::vector<openvdb::Coord> chunk(
+          leaves.begin() + static_cast<std::ptrdiff_t>(i),
+          leaves.begin() + static_cast<std::ptrdiff_t>(std::min(leaves.size(), i + kChunk)));
+      const std::vector<std::string> records = EncodeLeaves(volume, chunk);
+      if (hasher) hasher->Add(records);
+      if (auto r = InsertLeaves(table, version, records); !r) return r;
+    }
+    return {};
   }
 
   Result<void> InsertLeaves(const char* table, int64_t version,

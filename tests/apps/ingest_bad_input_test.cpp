@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -87,6 +88,8 @@ Counts Parse(const std::string& out) {
   return c;
 }
 
+using VersionList = std::vector<strata::mapping::VersionRecord>;
+
 class IngestBadInput : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -102,6 +105,36 @@ class IngestBadInput : public ::testing::Test {
   static strata::testing::Run Ingest(const std::string& log, const std::string& store,
                                      const std::string& extra = "") {
     return Strata("ingest " + log + " --store " + store + " --poses " + SmallPoses() + " " + extra);
+  }
+  /// Runs `strata ingest LOG --store STORE ARGS` into fresh stores (each made by
+  /// `prepare`), SIGKILLs it once `kill_at` versions are in, until the versions it left
+  /// pass `landed` (five tries); then resumes it with the same arguments, checks that
+  /// every version committed before the kill is still there and calls `check(store,
+  /// seen)`. Returns whether a kill landed.
+  bool KillAndResume(const std::string& log, const std::vector<std::string>& args, size_t kill_at,
+                     const std::function<void(const std::string&)>& prepare,
+                     const std::function<bool(const VersionList&)>& landed,
+                     const std::function<void(const std::string&, const VersionList&)>& check) {
+    for (int attempt = 0; attempt < 5; ++attempt) {
+      const std::string store = Path("store-" + std::to_string(attempt));
+      prepare(store);
+      std::vector<std::string> cmd = {"ingest", log, "--store", store};
+      cmd.insert(cmd.end(), args.begin(), args.end());
+      VersionList seen;
+      const pid_t pid = Spawn(cmd);
+      KillWhen(
+          pid, [&] { return StoreVersions(store).size() >= kill_at; }, std::chrono::milliseconds(0),
+          [&] { seen = StoreVersions(store); });
+      if (!landed(seen)) continue;  // the kill missed the window: try again
+      std::string line;
+      for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
+      const auto again = Strata(line);
+      EXPECT_EQ(again.exit_code, 0) << again.out;
+      ExpectStillThere(seen, store, "resumed");
+      check(store, seen);
+      return true;
+    }
+    return false;
   }
   /// The undamaged log ingested (one version), and what ingest printed.
   static const std::pair<std::string, Counts>& Clean() {
@@ -248,23 +281,13 @@ TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
   ASSERT_GT(k, 0u);
   ASSERT_LT(k, ref.versions().size());
   ASSERT_GE(ref.versions()[k - 1].data_t1_s, t_q) << "the late ping is not behind a boundary";
-  bool landed = false;
-  for (int attempt = 0; attempt < 5 && !landed; ++attempt) {
-    const std::string store = Path("store-" + std::to_string(attempt));
-    std::vector<strata::mapping::VersionRecord> seen;
-    const pid_t pid = Spawn({"ingest", Path("late.slog"), "--store", store, "--poses", SmallPoses(),
-                             "--version-every", "2"});
-    KillWhen(
-        pid, [&] { return StoreVersions(store).size() >= k; }, std::chrono::milliseconds(0),
-        [&] { seen = StoreVersions(store); });
-    if (seen.size() != k) continue;  // the kill missed the window: try again
-    landed = true;
-    const auto again = Strata("ingest " + Path("late.slog") + " --store " + store + args);
-    ASSERT_EQ(again.exit_code, 0) << again.out;
-    ExpectStillThere(seen, store, "resumed");
-    ref.Check(store, /*complete=*/true, /*grids=*/false,
-              "resumed after version " + std::to_string(seen.back().id));
-  }
+  const bool landed = KillAndResume(
+      Path("late.slog"), {"--poses", SmallPoses(), "--version-every", "2"}, k,
+      [](const std::string&) {}, [&](const VersionList& seen) { return seen.size() == k; },
+      [&](const std::string& store, const VersionList& seen) {
+        ref.Check(store, /*complete=*/true, /*grids=*/false,
+                  "resumed after version " + std::to_string(seen.back().id));
+      });
   EXPECT_TRUE(landed) << "no kill landed between versions " << k << " and " << k + 1;
 }
 
@@ -274,10 +297,10 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
   // from the correction of its last committed version (kept in that version's
   // parameters), so that it commits exactly the versions of an uninterrupted run.
   const std::vector<std::string> args = {"--version-every", "4", "--register"};
-  const std::string flags = " --version-every 4 --register";
   CopyStore(BaseStore(), Path("ref"));
   const size_t base = StoreVersions(Path("ref")).size();
-  const auto r = Strata("ingest " + SmallLogB() + " --store " + Path("ref") + flags);
+  const auto r =
+      Strata("ingest " + SmallLogB() + " --store " + Path("ref") + " --version-every 4 --register");
   ASSERT_EQ(r.exit_code, 0) << r.out;
   Reference ref(Path("ref"));
   ASSERT_GE(ref.versions().size(), base + 6);
@@ -290,29 +313,19 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
   }
   ASSERT_TRUE(carried) << r.out;
   const size_t k = base + (ref.versions().size() - base) / 2;
-  bool landed = false;
-  for (int attempt = 0; attempt < 5 && !landed; ++attempt) {
-    const std::string store = Path("store-" + std::to_string(attempt));
-    CopyStore(BaseStore(), store);
-    std::vector<std::string> cmd = {"ingest", SmallLogB(), "--store", store};
-    cmd.insert(cmd.end(), args.begin(), args.end());
-    std::vector<strata::mapping::VersionRecord> seen;
-    const pid_t pid = Spawn(cmd);
-    KillWhen(
-        pid, [&] { return StoreVersions(store).size() >= k; }, std::chrono::milliseconds(0),
-        [&] { seen = StoreVersions(store); });
-    if (seen.size() <= base || seen.size() >= ref.versions().size()) continue;  // missed
-    landed = true;
-    const auto again = Strata("ingest " + SmallLogB() + " --store " + store + flags);
-    ASSERT_EQ(again.exit_code, 0) << again.out;
-    ExpectStillThere(seen, store, "resumed");
-    ref.Check(store, /*complete=*/true, /*grids=*/false,
-              "registered ingest resumed after version " + std::to_string(seen.back().id));
-    // The parameters too: the registration state of every version as in the reference.
-    const auto got = StoreVersions(store);
-    for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
-      EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
-  }
+  const bool landed = KillAndResume(
+      SmallLogB(), args, k, [&](const std::string& store) { CopyStore(BaseStore(), store); },
+      [&](const VersionList& seen) {
+        return seen.size() > base && seen.size() < ref.versions().size();
+      },
+      [&](const std::string& store, const VersionList& seen) {
+        ref.Check(store, /*complete=*/true, /*grids=*/false,
+                  "registered ingest resumed after version " + std::to_string(seen.back().id));
+        // The parameters too: the registration state of every version as in the reference.
+        const auto got = StoreVersions(store);
+        for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
+          EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
+      });
   EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
 }
 

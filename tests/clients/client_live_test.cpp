@@ -18,7 +18,7 @@ using client::Endpoint;
 
 /// How late after its commit_time_s a live version may arrive in these tests (see the
 /// comment where it is used).
-constexpr double kLiveBound_s = 5.0;
+constexpr double kLiveBound_s = 5.0 * kSlowBuild;
 
 double UnixNow() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -278,11 +278,11 @@ TEST_F(LiveServer, WatchDeliversEachVersionLiveAndCatchesUpAfterARestart) {
   w.backoff_max = std::chrono::milliseconds(400);
   WatchThread watch(port, w);
   auto result = watch.result();
-  ASSERT_TRUE(watch.WaitFor(10s, [](const auto& ev) { return !ev.empty(); }));
+  ASSERT_TRUE(watch.WaitFor(10s * kSlowBuild, [](const auto& ev) { return !ev.empty(); }));
 
   const auto ids = IngestSecond(store, log2);
   ASSERT_GE(ids.size(), 2u);
-  ASSERT_TRUE(watch.WaitFor(5s,
+  ASSERT_TRUE(watch.WaitFor(5s * kSlowBuild,
                             [&](const auto& ev) {
                               const auto got = WatchThread::VersionIds(ev);
                               return !got.empty() && got.back() == ids.back();
@@ -328,7 +328,7 @@ TEST_F(LiveServer, WatchDeliversEachVersionLiveAndCatchesUpAfterARestart) {
   // reconnects to the restarted server and delivers it from the API, once.
   server->Stop();
   server.reset();
-  ASSERT_TRUE(watch.WaitFor(5s, [](const auto& ev) {
+  ASSERT_TRUE(watch.WaitFor(5s * kSlowBuild, [](const auto& ev) {
     return ev.back().event.kind == client::WatchEvent::Kind::kDisconnected;
   }));
   const auto third = IngestSecond(store, ThirdLog(root_));
@@ -336,7 +336,7 @@ TEST_F(LiveServer, WatchDeliversEachVersionLiveAndCatchesUpAfterARestart) {
   so.bind = "127.0.0.1:" + std::to_string(port);
   auto restarted = Server::Start(so);
   ASSERT_TRUE(restarted.ok()) << restarted.error().message;
-  ASSERT_TRUE(watch.WaitFor(10s, [&](const auto& ev) {
+  ASSERT_TRUE(watch.WaitFor(10s * kSlowBuild, [&](const auto& ev) {
     const auto got = WatchThread::VersionIds(ev);
     return !got.empty() && got.back() == third.back();
   })) << "the versions committed while the server was down are caught up";
@@ -359,7 +359,7 @@ TEST_F(LiveServer, WatchDeliversEachVersionLiveAndCatchesUpAfterARestart) {
   (*restarted)->Stop();
   (*restarted).reset();
   watch.Stop();
-  ASSERT_EQ(result.wait_for(5s), std::future_status::ready);
+  ASSERT_EQ(result.wait_for(5s * kSlowBuild), std::future_status::ready);
   EXPECT_TRUE(result.get().ok());
 }
 
@@ -375,7 +375,7 @@ TEST_F(LiveServer, WatchEndsOnARefusedTokenInsteadOfRetrying) {
   w.since = 0;
   WatchThread watch(server->port(), w, bad);
   auto result = watch.result();
-  ASSERT_EQ(result.wait_for(10s), std::future_status::ready);
+  ASSERT_EQ(result.wait_for(10s * kSlowBuild), std::future_status::ready);
   const auto r = result.get();
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().message.find("401"), std::string::npos) << r.error().message;

@@ -46,6 +46,14 @@ using Response = http::response<http::string_body>;
 using Headers = std::vector<std::pair<std::string, std::string>>;
 using namespace std::chrono_literals;
 
+/// How many times longer the waits and latency bounds of the live tests are in a
+/// sanitized build (preset asan), which runs a survey's ingest several times slower.
+#if defined(__SANITIZE_ADDRESS__)
+inline constexpr int kSlowBuild = 4;
+#else
+inline constexpr int kSlowBuild = 1;
+#endif
+
 /// Shuts a socket down (both ways) if it is still in use after `timeout`, which ends any
 /// blocking read or write on it with an error.
 class Watchdog {

@@ -15,6 +15,8 @@
 #include "strata/mapping/version.h"
 #include "strata/result.h"
 
+struct evp_md_ctx_st;  // OpenSSL's EVP_MD_CTX
+
 namespace strata::mapping {
 
 inline constexpr size_t kLeafRecordBytes = 12 + 64 + 512 * 4 * 2;
@@ -26,6 +28,21 @@ std::vector<std::string> EncodeLeaves(const TsdfVolume& volume,
 
 /// SHA-256 over the records in order.
 Digest DeltaHash(const std::vector<std::string>& records);
+
+/// DeltaHash fed a chunk of records at a time, so that a delta need not be held whole.
+class DeltaHasher {
+ public:
+  DeltaHasher();
+  ~DeltaHasher();
+  DeltaHasher(const DeltaHasher&) = delete;
+  DeltaHasher& operator=(const DeltaHasher&) = delete;
+  void Add(const std::vector<std::string>& records);
+  /// The hash of everything added; the hasher is spent after it.
+  Digest Finish();
+
+ private:
+  ::evp_md_ctx_st* ctx_;
+};
 
 /// Writes one record into `volume` (replacing the leaf). Errors: kCorrupt (size).
 Result<void> ApplyLeafRecord(const std::string& record, TsdfVolume& volume);
