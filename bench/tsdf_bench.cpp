@@ -134,7 +134,9 @@ void BaselineIntegrate(openvdb::FloatGrid& sdf, openvdb::FloatGrid& weights,
 // TSDF_BENCH_BATCH=N overrides it.
 const size_t kBatch = [] {
   const char* e = std::getenv("TSDF_BENCH_BATCH");
-  return e && std::atol(e) > 0 ? static_cast<size_t>(std::atol(e)) : size_t{600};
+  char* end = nullptr;
+  const unsigned long long n = e ? std::strtoull(e, &end, 10) : 0;
+  return e && *e && *end == '\0' && n > 0 && n < 1000000 ? static_cast<size_t>(n) : size_t{600};
 }();
 
 int main(int argc, char** argv) {
@@ -166,6 +168,7 @@ int main(int argc, char** argv) {
   std::printf("%s: %zu pings, %llu points; scan preparation (read + ray trace) %.2f s\n",
               scenario.c_str(), scans.size(), static_cast<unsigned long long>(points), t_prep);
   std::printf("memory warm-up: 2 GB first touched in %.2f s\n", WarmUpMemory(size_t{2} << 30));
+  std::printf("strata: %zu pings per IntegrateRays call (TSDF_BENCH_BATCH)\n", kBatch);
   std::printf("%-34s %10s %12s %14s %12s\n", "integrator (0.10 m / 0.50 m)", "seconds", "points/s",
               "active voxels", "bytes/voxel");
 

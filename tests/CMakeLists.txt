@@ -3,7 +3,7 @@ include(GoogleTest)
 # One test binary per module (STYLE.md section 8).
 # Sanitized builds (preset asan) run the simulated surveys several times slower.
 set(STRATA_TEST_TIMEOUT 300)
-if(CMAKE_CXX_FLAGS MATCHES "sanitize=address")
+if(CMAKE_CXX_FLAGS MATCHES "sanitize=[^ ]*address")
   set(STRATA_TEST_TIMEOUT 1200)
 endif()
 

@@ -115,7 +115,8 @@ void ScanPreparer::PrepareMultibeam(const proto::MultibeamPing& ping, const Eige
                                     const Eigen::Quaterniond& q_map_sonar, PreparedScan& out) {
   const int n = ping.across_angle_rad_size();
   stats_.beams += n;
-  // At most one point per beam: no reallocations while a batch of pings is held.
+  // At most one point per beam: each ping's vectors allocated once, not grown by doubling
+  // (up to twice the points, held while the ping waits in its batch).
   out.points_map.reserve(out.points_map.size() + size_t(n));
   out.range_m.reserve(out.range_m.size() + size_t(n));
   out.beam_width_rad = std::max(ping.tx_beam_width_rad(), ping.rx_beam_width_rad());

@@ -130,6 +130,7 @@ class IngestBadInput : public ::testing::Test {
       for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
       const auto again = Strata(line);
       EXPECT_EQ(again.exit_code, 0) << again.out;
+      if (again.exit_code != 0) return true;  // a kill landed; the resume failed
       ExpectStillThere(seen, store, "resumed");
       check(store, seen);
       return true;
