@@ -8,7 +8,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -88,8 +87,6 @@ Counts Parse(const std::string& out) {
   return c;
 }
 
-using VersionList = std::vector<strata::mapping::VersionRecord>;
-
 class IngestBadInput : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -105,37 +102,6 @@ class IngestBadInput : public ::testing::Test {
   static strata::testing::Run Ingest(const std::string& log, const std::string& store,
                                      const std::string& extra = "") {
     return Strata("ingest " + log + " --store " + store + " --poses " + SmallPoses() + " " + extra);
-  }
-  /// Runs `strata ingest LOG --store STORE ARGS` into fresh stores (each made by
-  /// `prepare`), SIGKILLs it once `kill_at` versions are in, until the versions it left
-  /// pass `landed` (five tries); then resumes it with the same arguments, checks that
-  /// every version committed before the kill is still there and calls `check(store,
-  /// seen)`. Returns whether a kill landed.
-  bool KillAndResume(const std::string& log, const std::vector<std::string>& args, size_t kill_at,
-                     const std::function<void(const std::string&)>& prepare,
-                     const std::function<bool(const VersionList&)>& landed,
-                     const std::function<void(const std::string&, const VersionList&)>& check) {
-    for (int attempt = 0; attempt < 5; ++attempt) {
-      const std::string store = Path("store-" + std::to_string(attempt));
-      prepare(store);
-      std::vector<std::string> cmd = {"ingest", log, "--store", store};
-      cmd.insert(cmd.end(), args.begin(), args.end());
-      VersionList seen;
-      const pid_t pid = Spawn(cmd);
-      KillWhen(
-          pid, [&] { return StoreVersions(store).size() >= kill_at; }, std::chrono::milliseconds(0),
-          [&] { seen = StoreVersions(store); });
-      if (!landed(seen)) continue;  // the kill missed the window: try again
-      std::string line;
-      for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
-      const auto again = Strata(line);
-      EXPECT_EQ(again.exit_code, 0) << again.out;
-      if (again.exit_code != 0) return true;  // a kill landed; the resume failed
-      ExpectStillThere(seen, store, "resumed");
-      check(store, seen);
-      return true;
-    }
-    return false;
   }
   /// The undamaged log ingested (one version), and what ingest printed.
   static const std::pair<std::string, Counts>& Clean() {
@@ -283,7 +249,7 @@ TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
   ASSERT_LT(k, ref.versions().size());
   ASSERT_GE(ref.versions()[k - 1].data_t1_s, t_q) << "the late ping is not behind a boundary";
   const bool landed = KillAndResume(
-      Path("late.slog"), {"--poses", SmallPoses(), "--version-every", "2"}, k,
+      Path("store"), Path("late.slog"), {"--poses", SmallPoses(), "--version-every", "2"}, k,
       [](const std::string&) {}, [&](const VersionList& seen) { return seen.size() == k; },
       [&](const std::string& store, const VersionList& seen) {
         ref.Check(store, /*complete=*/true, /*grids=*/false,
@@ -315,7 +281,8 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
   ASSERT_TRUE(carried) << r.out;
   const size_t k = base + (ref.versions().size() - base) / 2;
   const bool landed = KillAndResume(
-      SmallLogB(), args, k, [&](const std::string& store) { CopyStore(BaseStore(), store); },
+      Path("store"), SmallLogB(), args, k,
+      [&](const std::string& store) { CopyStore(BaseStore(), store); },
       [&](const VersionList& seen) {
         return seen.size() > base && seen.size() < ref.versions().size();
       },

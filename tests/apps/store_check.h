@@ -195,6 +195,41 @@ inline void ExpectStillThere(const std::vector<mapping::VersionRecord>& before,
   }
 }
 
+using VersionList = std::vector<mapping::VersionRecord>;
+
+/// Runs `strata ingest LOG --store STORE ARGS` into fresh stores `PREFIX-0`, `PREFIX-1`, ...
+/// (each made by `prepare`), SIGKILLs it once `kill_at` versions are in, until the
+/// versions it left pass `landed` (five tries); then resumes it with the same arguments,
+/// checks that every version committed before the kill is still there and calls
+/// `check(store, seen)`. Returns whether a kill landed.
+inline bool KillAndResume(
+    const std::string& prefix, const std::string& log, const std::vector<std::string>& args,
+    size_t kill_at, const std::function<void(const std::string&)>& prepare,
+    const std::function<bool(const VersionList&)>& landed,
+    const std::function<void(const std::string&, const VersionList&)>& check) {
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    const std::string store = prefix + "-" + std::to_string(attempt);
+    prepare(store);
+    std::vector<std::string> cmd = {"ingest", log, "--store", store};
+    cmd.insert(cmd.end(), args.begin(), args.end());
+    VersionList seen;
+    const pid_t pid = Spawn(cmd);
+    KillWhen(
+        pid, [&] { return StoreVersions(store).size() >= kill_at; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (!landed(seen)) continue;  // the kill missed the window: try again
+    std::string line;
+    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
+    const auto again = Strata(line);
+    EXPECT_EQ(again.exit_code, 0) << again.out;
+    if (again.exit_code != 0) return true;  // a kill landed; the resume failed
+    ExpectStillThere(seen, store, "resumed");
+    check(store, seen);
+    return true;
+  }
+  return false;
+}
+
 /// A directory that the test processes of one build share (ctest runs every test in a
 /// process of its own): made once by `make`, under a lock, and made again when the strata
 /// binary changes. Tests copy what they modify.
