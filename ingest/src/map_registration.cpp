@@ -33,7 +33,7 @@ class SurfaceSampler {
       : sdf_(map.sdf()->getConstAccessor()),
         w_(map.weight()->getConstAccessor()),
         vs_(map.config().voxel_m),
-        min_weight_(min_weight) {}
+        min_code_(map.WeightCodeAtLeast(min_weight)) {}
 
   bool Sample(const Eigen::Vector3d& x, double& d, Eigen::Vector3d& grad) {
     const Eigen::Vector3d u = x / vs_;
@@ -47,7 +47,7 @@ class SurfaceSampler {
         for (int k = 0; k < 2; ++k) {
           const openvdb::Coord c = base.offsetBy(i, j, k);
           float value = 0;
-          if (!sdf_.probeValue(c, value) || w_.getValue(c) < min_weight_) return false;
+          if (!sdf_.probeValue(c, value) || w_.getValue(c) < min_code_) return false;
           v[i][j][k] = value;
         }
     const auto lerp = [](double a, double b2, double t) { return a + (b2 - a) * t; };
@@ -67,9 +67,10 @@ class SurfaceSampler {
   }
 
  private:
-  openvdb::FloatGrid::ConstAccessor sdf_, w_;
+  openvdb::FloatGrid::ConstAccessor sdf_;
+  mapping::WeightGrid::ConstAccessor w_;
   double vs_;
-  float min_weight_;
+  uint32_t min_code_;
 };
 
 }  // namespace

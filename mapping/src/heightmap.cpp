@@ -51,7 +51,7 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
       if (!(d_up > 0)) continue;
       const openvdb::Coord up = leaf.offsetToGlobalCoord(n);
       if (!bbox.isInside(up)) continue;
-      const float w_up = w_leaf ? w_leaf->getValue(n) : w_acc.getValue(up);
+      const float w_up = volume.WeightOf(w_leaf ? w_leaf->getValue(n) : w_acc.getValue(up));
       if (w_up < min_weight) continue;
       const openvdb::Coord lo = up.offsetBy(0, 0, -1);
       float d_lo = 0, w_lo = 0;
@@ -59,10 +59,10 @@ Heightmap ExtractTopSurface(const TsdfVolume& volume, float min_weight,
         if (!on.isOn(n - 1)) continue;
         d_lo = leaf.getValue(n - 1);
         if (!(d_lo <= 0)) continue;
-        w_lo = w_leaf ? w_leaf->getValue(n - 1) : w_acc.getValue(lo);
+        w_lo = volume.WeightOf(w_leaf ? w_leaf->getValue(n - 1) : w_acc.getValue(lo));
       } else {
         if (!sdf_acc.probeValue(lo, d_lo) || !(d_lo <= 0)) continue;
-        w_lo = w_acc.getValue(lo);
+        w_lo = volume.WeightOf(w_acc.getValue(lo));
       }
       if (w_lo < min_weight) continue;
       const double z = (lo.z() + (0.0 - d_lo) / (d_up - d_lo)) * h.cell_m;

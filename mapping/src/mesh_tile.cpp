@@ -50,6 +50,7 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
   auto sdf_acc = c.sdf->getAccessor();
   auto valid_acc = valid->getAccessor();
   auto w_acc = volume.weight()->getConstAccessor();
+  const uint32_t min_code = volume.WeightCodeAtLeast(min_weight);
   const int lattice = stride - 1;  // stride is a power of two
   constexpr int kFar = 1 << 29;
   const openvdb::CoordBBox columns(openvdb::Coord(lo.x(), lo.y(), -kFar),
@@ -67,7 +68,7 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
       sdf_acc.addLeaf(copy);
       auto* valid_leaf = valid_acc.touchLeaf(leaf.origin());
       for (auto v = leaf.cbeginValueOn(); v; ++v)
-        if (w_leaf->getValue(v.pos()) >= min_weight && std::abs(*v) < trunc)
+        if (w_leaf->getValue(v.pos()) >= min_code && std::abs(*v) < trunc)
           valid_leaf->setValueOn(v.pos());
       return;
     }
@@ -77,8 +78,8 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
       if ((ijk.x() | ijk.y() | ijk.z()) & lattice) continue;
       const openvdb::Coord q(ijk.x() / stride, ijk.y() / stride, ijk.z() / stride);
       sdf_acc.setValue(q, *v);
-      const float w = w_leaf ? w_leaf->getValue(v.pos()) : w_acc.getValue(ijk);
-      if (w >= min_weight && std::abs(*v) < trunc) valid_acc.setValueOn(q);
+      const uint32_t w = w_leaf ? w_leaf->getValue(v.pos()) : w_acc.getValue(ijk);
+      if (w >= min_code && std::abs(*v) < trunc) valid_acc.setValueOn(q);
     }
   });
   // OpenVDB's mask is by edge: the quad of an edge of cell ijk (its edges from ijk in +x,

@@ -26,6 +26,7 @@ using detail::LeafOriginOfKey;
 using detail::RecentKeys;
 using detail::Traverse;
 using Leaf = detail::Leaf;
+using WeightLeaf = WeightTree::LeafNodeType;
 
 /// Beam sub-rays go out to this many voxels from the axis (a footprint of 129 x 129 voxels).
 constexpr int kMaxSubrayIndex = 64;
@@ -71,9 +72,25 @@ TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {
   sdf_->setTransform(xform);
   sdf_->setName("sdf");
   sdf_->setGridClass(openvdb::GRID_LEVEL_SET);
-  weight_ = openvdb::FloatGrid::create(0.0f);
+  weight_ = WeightGrid::create(0);
   weight_->setTransform(xform->copy());
   weight_->setName("weight");
+  // The smallest power of two that holds w_max in 16 bits.
+  int e = static_cast<int>(std::ceil(std::log2(double(config.w_max) / 65535.0)));
+  while (std::ldexp(65535.0, e) < config.w_max) ++e;
+  weight_step_ = static_cast<float>(std::ldexp(1.0, e));
+  inv_weight_step_ = static_cast<float>(std::ldexp(1.0, -e));
+}
+
+uint32_t TsdfVolume::WeightCodeAtLeast(float w) const {
+  if (!(w > 0)) return 0;
+  const double code = std::ceil(double(w) / weight_step_);
+  return code > 65536.0 ? 65536u : static_cast<uint32_t>(code);
+}
+
+uint16_t TsdfVolume::WeightCode(float w) const {
+  if (!(w > 0)) return 0;  // NaN too
+  return static_cast<uint16_t>(std::min(65535.0f, w * inv_weight_step_ + 0.5f));
 }
 
 openvdb::Coord TsdfVolume::VoxelOf(const Eigen::Vector3d& p) const {
@@ -93,10 +110,11 @@ uint64_t TsdfVolume::MemoryBytes() const { return sdf_->memUsage() + weight_->me
 void TsdfVolume::SetLeaf(const openvdb::Coord& origin, const uint64_t active[8], const float* sdf,
                          const float* weight) {
   Leaf* ls = sdf_->tree().touchLeaf(origin);
-  Leaf* lw = weight_->tree().touchLeaf(origin);
+  WeightLeaf* lw = weight_->tree().touchLeaf(origin);
   // Whole buffers and mask words at once (the values of the canonical record).
   std::memcpy(ls->buffer().data(), sdf, Leaf::SIZE * sizeof(float));
-  std::memcpy(lw->buffer().data(), weight, Leaf::SIZE * sizeof(float));
+  uint16_t* codes = lw->buffer().data();
+  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) codes[i] = WeightCode(weight[i]);
   for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
     ls->getValueMask().template getWord<uint64_t>(w) = active[w];
     lw->getValueMask().template getWord<uint64_t>(w) = active[w];
@@ -106,11 +124,11 @@ void TsdfVolume::SetLeaf(const openvdb::Coord& origin, const uint64_t active[8],
 bool TsdfVolume::GetLeaf(const openvdb::Coord& origin, uint64_t active[8], float* sdf,
                          float* weight) const {
   const Leaf* ls = sdf_->tree().probeConstLeaf(origin);
-  const Leaf* lw = weight_->tree().probeConstLeaf(origin);
+  const WeightLeaf* lw = weight_->tree().probeConstLeaf(origin);
   for (int k = 0; k < 8; ++k) active[k] = 0;
   for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) {
     sdf[i] = ls ? ls->getValue(i) : sdf_->background();
-    weight[i] = lw ? lw->getValue(i) : 0.0f;
+    weight[i] = lw ? WeightOf(lw->getValue(i)) : 0.0f;
     if (ls && ls->isValueOn(i)) active[i >> 6] |= uint64_t{1} << (i & 63);
   }
   return ls != nullptr;
@@ -334,6 +352,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   group.wait();
 
   const float w_max = config_.w_max, erosion = config_.carve_erosion, keep = config_.carve_keep;
+  const float w_step = weight_step_, inv_w_step = inv_weight_step_;
   const float ftrunc = static_cast<float>(trunc);
   const double carve_inside = config_.carve_inside_m;
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
@@ -376,8 +395,10 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           // The leaves of the voxel: looked up once per leaf the ray enters (a ray spends
           // several voxels in each).
           openvdb::Coord leaf_origin(std::numeric_limits<int>::max());
-          Leaf *leaf = nullptr, *wleaf = nullptr;
-          float *dv = nullptr, *wv = nullptr;  // their values, written in place
+          Leaf* leaf = nullptr;
+          WeightLeaf* wleaf = nullptr;
+          float* dv = nullptr;  // their values, written in place
+          uint16_t* wv = nullptr;
           uint64_t leaf_key = 0;
           // A ray's voxels are monotone along each axis, so the bounding box of those it
           // wrote is that of the first and the last.
@@ -400,6 +421,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               if (leaf && wleaf && warmed.Insert(leaf_key)) {
                 for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
                   __builtin_prefetch(dv + i, 1);
+                }
+                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(uint16_t))) {
                   __builtin_prefetch(wv + i, 1);
                 }
               }
@@ -409,7 +432,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             const bool on = leaf->isValueOn(off);
             // Loaded and selected without branches: whether a voxel is on is as good as
             // random along a ray, and a mispredicted branch costs more than the work.
-            const float D = dv[off], W_stored = wv[off], W = on ? W_stored : 0.0f;
+            const float D = dv[off], W_stored = float(wv[off]) * w_step;
+            const float W = on ? W_stored : 0.0f;
             if (sdf <= trunc) {
               // Held solid, measured well in front of the surface: erode, then average.
               const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
@@ -418,22 +442,30 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               // Weighted running average, weight capped (Curless & Levoy 1996).
               const float d = static_cast<float>(sdf), w_new = W_old + w;
               const float avg = (W_old * D + w * d) / w_new;
+              // The code of the new weight, to the nearest step (w_max fits: see the
+              // constructor) but at least one (an observed voxel has a weight); the
+              // average above used the old code's weight.
+              const uint16_t code = static_cast<uint16_t>(
+                  std::max(1.0f, std::min(w_new, w_max) * inv_w_step + 0.5f));
               dv[off] = W_old > 0 ? avg : d;
-              wv[off] = std::min(w_new, w_max);
+              wv[off] = code;
               leaf->setActiveState(off, true);
               wleaf->setActiveState(off, true);
               ++n_surface;
             } else if (on && W > 0 && D <= 0) {
               // Free space through a voxel held solid: erode it.
               const float w_left = W * keep - erosion * w;
+              // Rounded to the step: one that rounds to nothing is gone.
+              const uint16_t code =
+                  w_left > 0 ? static_cast<uint16_t>(w_left * inv_w_step + 0.5f) : uint16_t{0};
               ++n_carved;
-              if (w_left <= 0) {
-                dv[off] = ftrunc, wv[off] = 0.0f;
+              if (code == 0) {
+                dv[off] = ftrunc, wv[off] = 0;
                 leaf->setActiveState(off, false);
                 wleaf->setActiveState(off, false);
                 ++n_removed;
               } else {
-                wv[off] = w_left;
+                wv[off] = code;
                 wleaf->setActiveState(off, true);
               }
             } else {

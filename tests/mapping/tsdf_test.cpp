@@ -63,10 +63,11 @@ TEST(Tsdf, BeamOfWidthWOnAPlaneUpdatesItsFootprint) {
       if (c.z() != 0) continue;  // the voxel layer at the surface
       cols.insert({c.x(), c.y()});
       const double r = std::hypot(c.x() * 0.1 - 0.02, c.y() * 0.1 - 0.03);
-      if (r > *max_r) *max_r = r, *edge_w = *it;
+      const float w = v.WeightOf(*it);
+      if (r > *max_r) *max_r = r, *edge_w = w;
       // Nearer the axis, more weight: the beam pattern.
-      EXPECT_LE(*it, 1.0f + 1e-6f);
-      EXPECT_GE(*it, 0.45f);
+      EXPECT_LE(w, 1.0f + 1e-6f);
+      EXPECT_GE(w, 0.45f);
     }
     return cols.size();
   };
@@ -109,8 +110,56 @@ TEST(Tsdf, WeightsCapAtWMax) {
   const auto pts = Floor(o, 0.0, 0.5, 0.1);
   for (int pass = 0; pass < 25; ++pass) v.IntegrateRays({{o, &pts, 1.0f}});
   float w_max = 0;
-  for (auto it = v.weight()->cbeginValueOn(); it; ++it) w_max = std::max(w_max, *it);
+  for (auto it = v.weight()->cbeginValueOn(); it; ++it) w_max = std::max(w_max, v.WeightOf(*it));
   EXPECT_EQ(w_max, 10.0f);
+}
+
+// Weights are 16-bit codes times a power-of-two step that holds w_max; a leaf read out
+// and written back (the store's round trip) is the same bits.
+TEST(Tsdf, WeightCodesHoldWMaxAndRoundTripThroughLeaves) {
+  for (float w_max : {0.3f, 1.0f, 10.0f, 64.0f, 1000.0f}) {
+    TsdfConfig c;
+    c.w_max = w_max;
+    TsdfVolume v(c);
+    int e = 0;
+    EXPECT_EQ(std::frexp(v.weight_step(), &e), 0.5f) << w_max;  // a power of two
+    EXPECT_LE(w_max / v.weight_step(), 65535.0f) << w_max;
+    EXPECT_GT(2 * w_max / v.weight_step(), 65535.0f) << w_max;  // the smallest such
+    EXPECT_NEAR(v.WeightOf(v.WeightCode(w_max)), w_max, v.weight_step() / 2) << w_max;
+    EXPECT_EQ(v.WeightCode(-1.0f), 0);
+    EXPECT_EQ(v.WeightCode(std::nanf("")), 0);
+    EXPECT_EQ(v.WeightCode(1e9f), 65535);
+    // A threshold on weights is the same threshold on codes.
+    for (float t : {0.0f, v.weight_step() * 0.5f, 0.25f * w_max, w_max, 2 * w_max}) {
+      const uint32_t k = v.WeightCodeAtLeast(t);
+      if (k > 0) {
+        EXPECT_LT(v.WeightOf(static_cast<uint16_t>(k - 1)), t) << w_max << " " << t;
+      }
+      if (k <= 65535) {
+        EXPECT_GE(v.WeightOf(static_cast<uint16_t>(k)), t) << w_max << " " << t;
+      }
+    }
+  }
+  TsdfVolume a;
+  const Eigen::Vector3d o(0.3, -0.2, 6);
+  const auto pts = Floor(o, 0.0, 1.0, 0.1);
+  a.IntegrateRays({{o, &pts, 0.37f}});  // weights that are not multiples of the step
+  TsdfVolume b;
+  uint64_t active[8];
+  float sdf[512], weight[512];
+  for (const auto& origin : a.AllLeaves()) {
+    ASSERT_TRUE(a.GetLeaf(origin, active, sdf, weight));
+    b.SetLeaf(origin, active, sdf, weight);
+  }
+  ASSERT_GT(a.ActiveVoxels(), 1000u);
+  ASSERT_EQ(a.ActiveVoxels(), b.ActiveVoxels());
+  auto wb = b.weight()->getConstAccessor();
+  auto sb = b.sdf()->getConstAccessor();
+  for (auto it = a.weight()->cbeginValueOn(); it; ++it) {
+    ASSERT_EQ(*it, wb.getValue(it.getCoord()));
+    ASSERT_GT(*it, 0);
+  }
+  for (auto it = a.sdf()->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, sb.getValue(it.getCoord()));
 }
 
 TEST(Tsdf, FreeSpaceErodesADugFloorInOnePass) {

@@ -2,7 +2,8 @@
 /// @brief Sparse truncated signed distance field on OpenVDB, with change over time.
 ///
 /// Two grids of the same topology: signed distance D (metres, positive in front of the
-/// surface, i.e. towards the sensor, clamped to +-truncation) and weight W. Update per
+/// surface, i.e. towards the sensor, clamped to +-truncation, float) and weight W (16-bit
+/// fixed point, see WeightGrid). Update per
 /// observed voxel: the weighted running average D <- (W D + w d) / (W + w),
 /// W <- min(W + w, w_max) (Curless & Levoy 1996).
 ///
@@ -31,6 +32,15 @@
 #include <vector>
 
 namespace strata::mapping {
+
+/// Weights as 16-bit fixed point: a voxel's weight is its code times weight_step(), the
+/// smallest power of two with w_max / step <= 65535 (1/512 for the default w_max of 64).
+/// Half the memory of a float grid (a bejanca volume: 181 MB less); the step is far below
+/// any ray's weight, and a power of two keeps the stored values exact short floats, which
+/// the store's codec compresses well. The average uses the code's weight, so a volume and
+/// its reconstruction from the store are the same bits.
+using WeightTree = openvdb::tree::Tree4<uint16_t, 5, 4, 3>::Type;
+using WeightGrid = openvdb::Grid<WeightTree>;
 
 /// Volume settings (store settings; defaults for sonar).
 struct TsdfConfig {
@@ -97,13 +107,22 @@ class TsdfVolume {
 
   const TsdfConfig& config() const { return config_; }
   openvdb::FloatGrid::ConstPtr sdf() const { return sdf_; }
-  openvdb::FloatGrid::ConstPtr weight() const { return weight_; }
+  /// Weight codes; WeightOf gives the weight of one.
+  WeightGrid::ConstPtr weight() const { return weight_; }
+  float weight_step() const { return weight_step_; }
+  float WeightOf(uint16_t code) const { return static_cast<float>(code) * weight_step_; }
+  /// The smallest code whose weight is at least `w` (above 65535 if none is), so that a
+  /// threshold on weights is one on codes.
+  uint32_t WeightCodeAtLeast(float w) const;
+  /// The code of weight `w` (rounded to the nearest step, clamped to [0, 65535]).
+  uint16_t WeightCode(float w) const;
   /// Index coordinate of the voxel containing a map point.
   openvdb::Coord VoxelOf(const Eigen::Vector3d& p_map) const;
   /// Centre of a voxel in the map frame.
   Eigen::Vector3d CenterOf(const openvdb::Coord& ijk) const;
   /// Replaces the leaf at `origin` (a multiple of 8 per axis): `active` holds one bit
-  /// per voxel offset (512), `sdf` and `weight` 512 values each. Store reconstruction.
+  /// per voxel offset (512), `sdf` and `weight` 512 values each (weights rounded to the
+  /// step; those GetLeaf gave are kept exactly). Store reconstruction.
   void SetLeaf(const openvdb::Coord& origin, const uint64_t active[8], const float* sdf,
                const float* weight);
   /// Reads the leaf at `origin`; false (and all inactive background values) if absent.
@@ -118,7 +137,9 @@ class TsdfVolume {
 
  private:
   TsdfConfig config_;
-  openvdb::FloatGrid::Ptr sdf_, weight_;
+  float weight_step_ = 0, inv_weight_step_ = 0;
+  openvdb::FloatGrid::Ptr sdf_;
+  WeightGrid::Ptr weight_;
   ChangeSet pending_;
 };
 
