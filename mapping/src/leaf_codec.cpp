@@ -4,6 +4,7 @@
 #include <zlib.h>
 
 #include <cstring>
+#include <stdexcept>
 #include <vector>
 
 namespace strata::mapping {
@@ -50,11 +51,23 @@ DeltaHasher::DeltaHasher() : ctx_(EVP_MD_CTX_new()) {
 }
 DeltaHasher::~DeltaHasher() { EVP_MD_CTX_free(ctx_); }
 
+void DeltaHasher::CheckNotFinished() const {
+  if (finished_) throw std::logic_error("DeltaHasher used after Finish");
+}
+
 void DeltaHasher::Add(const std::vector<std::string>& records) {
+  CheckNotFinished();
   for (const auto& r : records) EVP_DigestUpdate(ctx_, r.data(), r.size());
 }
 
+void DeltaHasher::Add(const std::string& record) {
+  CheckNotFinished();
+  EVP_DigestUpdate(ctx_, record.data(), record.size());
+}
+
 Digest DeltaHasher::Finish() {
+  CheckNotFinished();
+  finished_ = true;
   Digest d{};
   unsigned int len = 0;
   EVP_DigestFinal_ex(ctx_, d.data(), &len);

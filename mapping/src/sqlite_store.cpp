@@ -173,15 +173,10 @@ class SqliteStore final : public Store {
     return {};
   }
 
-  Result<std::vector<std::string>> DeltaRecords(int64_t version) const override {
-    std::vector<std::string> out;
-    auto r = ForEachRecord("SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z", version,
-                           [&](std::string record) -> Result<void> {
-                             out.push_back(std::move(record));
-                             return {};
-                           });
-    if (!r) return r.error();
-    return out;
+  Result<void> ForEachDeltaRecord(
+      int64_t version, const std::function<Result<void>(const std::string&)>& f) const override {
+    return ForEachRecord("SELECT data FROM deltas WHERE version = ? ORDER BY x, y, z", version,
+                         [&](std::string record) { return f(record); });
   }
 
  private:
@@ -249,7 +244,8 @@ class SqliteStore final : public Store {
     Stmt st(db_, sql);
     if (!st) return SqlError(db_, "prepare leaf query");
     sqlite3_bind_int64(st.s, 1, version);
-    while (sqlite3_step(st.s) == SQLITE_ROW) {
+    int rc;
+    while ((rc = sqlite3_step(st.s)) == SQLITE_ROW) {
       auto raw =
           UnpackRecord(sqlite3_column_blob(st.s, 0), sqlite3_column_bytes(st.s, 0), Background());
       if (!raw) {
@@ -257,6 +253,11 @@ class SqliteStore final : public Store {
                          "version " + std::to_string(version) + ": " + raw.error().message);
       }
       if (auto r = f(std::move(*raw)); !r) return r;
+    }
+    // A read that fails part way (a damaged page) is an error, not the end of the rows.
+    if (rc != SQLITE_DONE) {
+      return MakeError(ErrorCode::kCorrupt, "version " + std::to_string(version) +
+                                                ": reading its leaves: " + sqlite3_errmsg(db_));
     }
     return {};
   }

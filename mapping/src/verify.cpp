@@ -20,13 +20,20 @@ VerifyReport VerifyStore(const Store& store, const SiteKey& key) {
     if (v.parent != parent)
       return fail(v.id,
                   "parent is " + std::to_string(v.parent) + ", expected " + std::to_string(parent));
-    auto records = store.DeltaRecords(v.id);
-    if (!records) return fail(v.id, records.error().message);
-    if (records->size() != v.leaves) {
-      return fail(v.id, "delta has " + std::to_string(records->size()) + " leaves, metadata says " +
+    // The delta streamed through the hash: one record in memory at a time.
+    DeltaHasher hasher;
+    uint64_t leaves = 0;
+    auto streamed = store.ForEachDeltaRecord(v.id, [&](const std::string& record) -> Result<void> {
+      hasher.Add(record);
+      ++leaves;
+      return {};
+    });
+    if (!streamed) return fail(v.id, streamed.error().message);
+    if (leaves != v.leaves) {
+      return fail(v.id, "delta has " + std::to_string(leaves) + " leaves, metadata says " +
                             std::to_string(v.leaves));
     }
-    if (DeltaHash(*records) != v.delta_hash)
+    if (hasher.Finish() != v.delta_hash)
       return fail(v.id, "delta hash does not match the stored leaves");
     auto tiles = store.TilesOfVersion(v.id, true);
     if (!tiles) return fail(v.id, tiles.error().message);

@@ -140,6 +140,56 @@ TEST_F(StoreTest, TamperingIsDetectedAtTheRightVersion) {
   EXPECT_NE(r.problem.find("signature"), std::string::npos) << r.problem;
 }
 
+// A delta is read one record at a time; hashed in chunks it gives the stored hash; a
+// missing row is named by verify; the hasher refuses to be used after it finished.
+TEST_F(StoreTest, DeltasStreamThroughTheHash) {
+  {
+    auto store = CreateSqliteStore(dir_.string(), site_);
+    ASSERT_TRUE(store.ok());
+    Fill(**store, 3);
+  }
+  {
+    auto store = OpenSqliteStore(dir_.string(), OpenMode::kRead);
+    ASSERT_TRUE(store.ok());
+    auto versions = (*store)->Versions();
+    ASSERT_TRUE(versions.ok());
+    ASSERT_EQ(versions->size(), 3u);
+    for (const auto& v : *versions) {
+      std::vector<std::string> records;
+      auto r = (*store)->ForEachDeltaRecord(v.id, [&](const std::string& rec) -> Result<void> {
+        records.push_back(rec);
+        return {};
+      });
+      ASSERT_TRUE(r.ok()) << r.error().message;
+      ASSERT_EQ(records.size(), v.leaves);
+      ASSERT_GT(records.size(), 1u);
+      EXPECT_EQ(DeltaHash(records), v.delta_hash);
+      DeltaHasher h;
+      h.Add(std::vector<std::string>(records.begin(), records.begin() + 1));
+      for (size_t i = 1; i < records.size(); ++i) h.Add(records[i]);
+      EXPECT_EQ(h.Finish(), v.delta_hash);
+      EXPECT_THROW(h.Finish(), std::logic_error);
+      EXPECT_THROW(h.Add(records[0]), std::logic_error);
+    }
+    // The callback's error stops the walk and is returned.
+    int seen = 0;
+    auto stopped = (*store)->ForEachDeltaRecord(1, [&](const std::string&) -> Result<void> {
+      ++seen;
+      return MakeError(ErrorCode::kIo, "stop here");
+    });
+    EXPECT_FALSE(stopped.ok());
+    EXPECT_EQ(seen, 1);
+  }
+  Exec("DELETE FROM deltas WHERE rowid = (SELECT rowid FROM deltas WHERE version = 2 LIMIT 1)");
+  auto store = OpenSqliteStore(dir_.string(), OpenMode::kRead);
+  ASSERT_TRUE(store.ok());
+  auto key = SiteKey::FromPem((*store)->public_key_pem());
+  const VerifyReport r = VerifyStore(**store, *key);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.first_bad, 2);
+  EXPECT_NE(r.problem.find("leaves, metadata says"), std::string::npos) << r.problem;
+}
+
 TEST_F(StoreTest, ASecondWriterIsRefused) {
   auto first = CreateSqliteStore(dir_.string(), site_);
   ASSERT_TRUE(first.ok());

@@ -37,11 +37,15 @@ class DeltaHasher {
   DeltaHasher(const DeltaHasher&) = delete;
   DeltaHasher& operator=(const DeltaHasher&) = delete;
   void Add(const std::vector<std::string>& records);
-  /// The hash of everything added; the hasher is spent after it.
+  void Add(const std::string& record);
+  /// The hash of everything added; the hasher is spent after it (Add or Finish again
+  /// throws std::logic_error).
   Digest Finish();
 
  private:
+  void CheckNotFinished() const;
   ::evp_md_ctx_st* ctx_;
+  bool finished_ = false;
 };
 
 /// Writes one record into `volume` (replacing the leaf). Errors: kCorrupt (size).

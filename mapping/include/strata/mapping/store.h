@@ -7,6 +7,7 @@
 /// rows commit in one transaction; one writer process at a time (DIR/writer.lock).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -70,8 +71,11 @@ class Store {
   /// The grid exactly as it was after committing `version` (0 = empty), into `out`
   /// (which must be empty and have the site's TSDF settings). Errors: kNotFound, kCorrupt.
   virtual Result<void> Reconstruct(int64_t version, TsdfVolume& out) const = 0;
-  /// The uncompressed leaf records of a version's delta, sorted (leaf_codec.h).
-  virtual Result<std::vector<std::string>> DeltaRecords(int64_t version) const = 0;
+  /// Calls `f` with each uncompressed leaf record of a version's delta, sorted
+  /// (leaf_codec.h), one at a time (a delta can be hundreds of MB); stops at the first
+  /// error, its own or `f`'s. Errors: kCorrupt (a row that does not decode or read).
+  virtual Result<void> ForEachDeltaRecord(
+      int64_t version, const std::function<Result<void>(const std::string&)>& f) const = 0;
 
   /// The tile of `layer` as of `version`: the newest row with version <= `version`;
   /// nullopt if there is none or it was removed.
