@@ -255,10 +255,7 @@ class SqliteStore final : public Store {
       if (auto r = f(std::move(*raw)); !r) return r;
     }
     // A read that fails part way (a damaged page) is an error, not the end of the rows.
-    if (rc != SQLITE_DONE) {
-      return MakeError(ErrorCode::kCorrupt, "version " + std::to_string(version) +
-                                                ": reading its leaves: " + sqlite3_errmsg(db_));
-    }
+    if (rc != SQLITE_DONE) return SqlError(db_, "version " + std::to_string(version) + ": leaves");
     return {};
   }
 
@@ -330,7 +327,8 @@ class SqliteStore final : public Store {
       const auto* p = sqlite3_column_text(st.s, c);
       return p ? std::string(reinterpret_cast<const char*>(p)) : std::string();
     };
-    while (sqlite3_step(st.s) == SQLITE_ROW) {
+    int rc;
+    while ((rc = sqlite3_step(st.s)) == SQLITE_ROW) {
       VersionRecord v;
       v.id = sqlite3_column_int64(st.s, 0);
       v.parent = sqlite3_column_int64(st.s, 1);
@@ -354,6 +352,8 @@ class SqliteStore final : public Store {
                          sqlite3_column_bytes(st.s, 19));
       out.push_back(std::move(v));
     }
+    // Stopping at a failed step would pass off the versions before it as all of them.
+    if (rc != SQLITE_DONE) return SqlError(db_, "query versions");
     return out;
   }
 

@@ -46,9 +46,10 @@ bool TsdfConfig::IsValid(std::string* why) const {
   };
   if (!(voxel_m > 0.001 && voxel_m < 100)) return fail("voxel_m must be in (0.001, 100)");
   if (!(truncation_m >= voxel_m)) return fail("truncation_m must be at least one voxel");
-  if (!(w_max > 0)) return fail("w_max must be positive");
+  if (!(w_max >= 1e-6f && w_max <= 1e9f)) return fail("w_max must be in [1e-6, 1e9]");
   if (!(carve_band_m >= 0)) return fail("carve_band_m must be >= 0");
   if (!(carve_erosion >= 0)) return fail("carve_erosion must be >= 0");
+  if (!(carve_keep >= 0 && carve_keep <= 1)) return fail("carve_keep must be in [0, 1]");
   if (!(carve_inside_m > 0)) return fail("carve_inside_m must be > 0");
   return true;
 }
@@ -80,6 +81,9 @@ TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {
   while (std::ldexp(65535.0, e) < config.w_max) ++e;
   weight_step_ = static_cast<float>(std::ldexp(1.0, e));
   inv_weight_step_ = static_cast<float>(std::ldexp(1.0, -e));
+  // The cap as a code: the step at or above w_max (<= 65535 by the choice above), so that
+  // a capped voxel passes a threshold of w_max.
+  max_weight_code_ = static_cast<float>(std::ceil(double(config.w_max) * std::ldexp(1.0, -e)));
 }
 
 uint32_t TsdfVolume::WeightCodeAtLeast(float w) const {
@@ -114,7 +118,13 @@ void TsdfVolume::SetLeaf(const openvdb::Coord& origin, const uint64_t active[8],
   // Whole buffers and mask words at once (the values of the canonical record).
   std::memcpy(ls->buffer().data(), sdf, Leaf::SIZE * sizeof(float));
   uint16_t* codes = lw->buffer().data();
-  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) codes[i] = WeightCode(weight[i]);
+  for (openvdb::Index i = 0; i < Leaf::SIZE; ++i) {
+    // An active voxel keeps a weight: a record of a store written with float weights can
+    // hold one under half a step.
+    const bool on = (active[i >> 6] >> (i & 63)) & 1u;
+    codes[i] = WeightCode(weight[i]);
+    if (on && codes[i] == 0 && weight[i] > 0) codes[i] = 1;
+  }
   for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
     ls->getValueMask().template getWord<uint64_t>(w) = active[w];
     lw->getValueMask().template getWord<uint64_t>(w) = active[w];
@@ -351,8 +361,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   make_leaves();
   group.wait();
 
-  const float w_max = config_.w_max, erosion = config_.carve_erosion, keep = config_.carve_keep;
+  const float erosion = config_.carve_erosion, keep = config_.carve_keep;
   const float w_step = weight_step_, inv_w_step = inv_weight_step_;
+  const float max_code = max_weight_code_;
   const float ftrunc = static_cast<float>(trunc);
   const double carve_inside = config_.carve_inside_m;
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
@@ -442,11 +453,11 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               // Weighted running average, weight capped (Curless & Levoy 1996).
               const float d = static_cast<float>(sdf), w_new = W_old + w;
               const float avg = (W_old * D + w * d) / w_new;
-              // The code of the new weight, to the nearest step (w_max fits: see the
-              // constructor) but at least one (an observed voxel has a weight); the
-              // average above used the old code's weight.
+              // The code of the new weight: to the nearest step, capped at w_max's code,
+              // and at least one (an observed voxel has a weight). The average above
+              // used the old code's weight.
               const uint16_t code = static_cast<uint16_t>(
-                  std::max(1.0f, std::min(w_new, w_max) * inv_w_step + 0.5f));
+                  std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
               dv[off] = W_old > 0 ? avg : d;
               wv[off] = code;
               leaf->setActiveState(off, true);
@@ -457,7 +468,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               const float w_left = W * keep - erosion * w;
               // Rounded to the step: one that rounds to nothing is gone.
               const uint16_t code =
-                  w_left > 0 ? static_cast<uint16_t>(w_left * inv_w_step + 0.5f) : uint16_t{0};
+                  w_left > 0 ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
+                             : uint16_t{0};
               ++n_carved;
               if (code == 0) {
                 dv[off] = ftrunc, wv[off] = 0;

@@ -140,10 +140,29 @@ TEST(Tsdf, WeightCodesHoldWMaxAndRoundTripThroughLeaves) {
       }
     }
   }
+  // A cap that is not a multiple of its step (0.7 / 2^-16 = 45875.2): saturated voxels
+  // are at w_max's code, rounded up, so that they pass a threshold of w_max.
+  {
+    TsdfConfig c;
+    c.w_max = 0.7f;
+    TsdfVolume v(c);
+    const Eigen::Vector3d o(0, 0, 3);
+    const auto pts = Floor(o, 0.0, 0.5, 0.1);
+    for (int pass = 0; pass < 4; ++pass) v.IntegrateRays({{o, &pts, 0.37f}});
+    uint32_t top = 0;
+    for (auto it = v.weight()->cbeginValueOn(); it; ++it) top = std::max<uint32_t>(top, *it);
+    EXPECT_EQ(top, v.WeightCodeAtLeast(0.7f));
+  }
+  // Weights that are not multiples of the step, averaged and carved (a second pass over
+  // a floor dug 0.3 m deeper), then read out and written back as the store does.
   TsdfVolume a;
   const Eigen::Vector3d o(0.3, -0.2, 6);
   const auto pts = Floor(o, 0.0, 1.0, 0.1);
-  a.IntegrateRays({{o, &pts, 0.37f}});  // weights that are not multiples of the step
+  const auto dug = Floor(o, -0.3, 1.0, 0.1);
+  a.IntegrateRays({{o, &pts, 0.37f}});
+  a.IntegrateRays({{o, &pts, 0.37f}});
+  const IntegrationStats st = a.IntegrateRays({{o, &dug, 0.61f}});
+  EXPECT_GT(st.carved, 0u);
   TsdfVolume b;
   uint64_t active[8];
   float sdf[512], weight[512];

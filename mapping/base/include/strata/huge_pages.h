@@ -1,9 +1,10 @@
 /// @file huge_pages.h
 /// @brief Transparent huge pages for the malloc heap, for the processes that hold a TSDF.
 ///
-/// A bejanca volume is ~770 MB in ~300,000 leaf buffers of 2 kB. With 4 kB pages, first
-/// touching them is ~200,000 page faults, which on this kind of virtual machine was a
-/// third of reconstructing a version (measured: 1.6-3.7 s without, 0.6-1.4 s with).
+/// A bejanca volume was ~770 MB in ~350,000 leaf buffers of 2 kB (now ~590 MB: its
+/// weights are 1 kB per leaf). With 4 kB pages, first touching them is ~200,000 page
+/// faults, which on this kind of virtual machine was a third of reconstructing a version
+/// (measured with float weights: 1.6-3.7 s without, 0.6-1.4 s with).
 /// Debian 12's kernel has THP in "madvise" mode, and glibc (2.35+) madvises its heap
 /// only when the tunable glibc.malloc.hugetlb=1 is set before the process starts. That
 /// alone is not enough: the heap grows by sbrk in steps of 128 kB, and a huge page can

@@ -5,15 +5,15 @@
 /// surface, i.e. towards the sensor, clamped to +-truncation, float) and weight W (16-bit
 /// fixed point, see WeightGrid). Update per
 /// observed voxel: the weighted running average D <- (W D + w d) / (W + w),
-/// W <- min(W + w, w_max) (Curless & Levoy 1996).
+/// W <- min(W + w, w_max) (Curless & Levoy 1996), the new W rounded to the weight step.
 ///
 /// Change over time (the mine is dug): a ray that passes through voxels the map holds as
 /// solid (D <= 0) in a band ahead of its own surface is free-space evidence against
 /// them: their weight is eroded by carve_erosion * w per ray, and they drop out when it
-/// reaches zero (inside the truncation band as well, past carve_inside_m). The band is
-/// carve_band_m (a few truncation widths), not the whole water
-/// column, so that the cost stays bounded and distant surfaces are not eroded by grazing
-/// rays. Voxels of low weight are filtered by the products.
+/// reaches zero (under half a step) (inside the truncation band as well, past carve_inside_m). The
+/// band is carve_band_m (a few truncation widths), not the whole water column, so that the cost
+/// stays bounded and distant surfaces are not eroded by grazing rays. Voxels of low weight are
+/// filtered by the products.
 ///
 /// Integration strategy: the leaves the truncation bands of a batch need are found in
 /// parallel and created serially (the only topology change); the rays are bucketed by
@@ -34,11 +34,13 @@
 namespace strata::mapping {
 
 /// Weights as 16-bit fixed point: a voxel's weight is its code times weight_step(), the
-/// smallest power of two with w_max / step <= 65535 (1/512 for the default w_max of 64).
+/// smallest power of two with w_max / step <= 65535 (1/512 for the default w_max of 64);
+/// the cap is w_max rounded up to the step.
 /// Half the memory of a float grid (a bejanca volume: 181 MB less); the step is far below
 /// any ray's weight, and a power of two keeps the stored values exact short floats, which
 /// the store's codec compresses well. The average uses the code's weight, so a volume and
-/// its reconstruction from the store are the same bits.
+/// its reconstruction from the store are the same bits (a store written with float
+/// weights, before 2026-12-17, reads with its weights rounded to the step).
 using WeightTree = openvdb::tree::Tree4<uint16_t, 5, 4, 3>::Type;
 using WeightGrid = openvdb::Grid<WeightTree>;
 
@@ -84,7 +86,7 @@ struct IntegrationStats {
   uint64_t rays = 0;             ///< rays marched (beam model: sub-rays included)
   uint64_t surface_updates = 0;  ///< voxel updates in the truncation band
   uint64_t carved = 0;           ///< solid voxels eroded by free space
-  uint64_t removed = 0;          ///< of those, dropped (weight reached zero)
+  uint64_t removed = 0;          ///< of those, dropped (weight under half a step)
 };
 
 /// Not thread-safe for concurrent writes; one writer (ingest). Reads of the grids are
@@ -137,7 +139,7 @@ class TsdfVolume {
 
  private:
   TsdfConfig config_;
-  float weight_step_ = 0, inv_weight_step_ = 0;
+  float weight_step_ = 0, inv_weight_step_ = 0, max_weight_code_ = 0;
   openvdb::FloatGrid::Ptr sdf_;
   WeightGrid::Ptr weight_;
   ChangeSet pending_;
