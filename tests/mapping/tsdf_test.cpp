@@ -102,16 +102,23 @@ TEST(Tsdf, StepSurfaceIsExtractedAtBothLevels) {
   EXPECT_GT(checked, 1500);
 }
 
+// A cap that is a multiple of its step (10) is reached exactly; one that is not
+// (0.7 / 2^-16 = 45875.2) is rounded up to the step, so that a saturated voxel passes a
+// threshold of w_max.
 TEST(Tsdf, WeightsCapAtWMax) {
-  TsdfConfig c;
-  c.w_max = 10;
-  TsdfVolume v(c);
-  const Eigen::Vector3d o(0, 0, 3);
-  const auto pts = Floor(o, 0.0, 0.5, 0.1);
-  for (int pass = 0; pass < 25; ++pass) v.IntegrateRays({{o, &pts, 1.0f}});
-  float w_max = 0;
-  for (auto it = v.weight()->cbeginValueOn(); it; ++it) w_max = std::max(w_max, v.WeightOf(*it));
-  EXPECT_EQ(w_max, 10.0f);
+  for (const auto& [w_max, w_ray] : {std::pair{10.0f, 1.0f}, std::pair{0.7f, 0.37f}}) {
+    TsdfConfig c;
+    c.w_max = w_max;
+    TsdfVolume v(c);
+    const Eigen::Vector3d o(0, 0, 3);
+    const auto pts = Floor(o, 0.0, 0.5, 0.1);
+    for (int pass = 0; pass < 25; ++pass) v.IntegrateRays({{o, &pts, w_ray}});
+    uint32_t top = 0;
+    for (auto it = v.weight()->cbeginValueOn(); it; ++it) top = std::max<uint32_t>(top, *it);
+    EXPECT_EQ(top, v.WeightCodeAtLeast(w_max)) << w_max;
+    EXPECT_GE(v.WeightOf(static_cast<uint16_t>(top)), w_max);
+    EXPECT_LT(v.WeightOf(static_cast<uint16_t>(top)), w_max + v.weight_step());
+  }
 }
 
 // Weights are 16-bit codes times a power-of-two step that holds w_max; a leaf read out
@@ -139,19 +146,6 @@ TEST(Tsdf, WeightCodesHoldWMaxAndRoundTripThroughLeaves) {
         EXPECT_GE(v.WeightOf(static_cast<uint16_t>(k)), t) << w_max << " " << t;
       }
     }
-  }
-  // A cap that is not a multiple of its step (0.7 / 2^-16 = 45875.2): saturated voxels
-  // are at w_max's code, rounded up, so that they pass a threshold of w_max.
-  {
-    TsdfConfig c;
-    c.w_max = 0.7f;
-    TsdfVolume v(c);
-    const Eigen::Vector3d o(0, 0, 3);
-    const auto pts = Floor(o, 0.0, 0.5, 0.1);
-    for (int pass = 0; pass < 4; ++pass) v.IntegrateRays({{o, &pts, 0.37f}});
-    uint32_t top = 0;
-    for (auto it = v.weight()->cbeginValueOn(); it; ++it) top = std::max<uint32_t>(top, *it);
-    EXPECT_EQ(top, v.WeightCodeAtLeast(0.7f));
   }
   // Weights that are not multiples of the step, averaged and carved (a second pass over
   // a floor dug 0.3 m deeper), then read out and written back as the store does.
