@@ -4,6 +4,7 @@ add_subdirectory(base)
 add_library(strata_mapping STATIC
   src/frames.cpp
   src/site_frame.cpp
+  src/tsdf_integrate.cpp
   src/tsdf_volume.cpp
   src/heightmap.cpp
   src/leaf_codec.cpp

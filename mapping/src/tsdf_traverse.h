@@ -1,6 +1,6 @@
 /// @file tsdf_traverse.h
-/// @brief Internal to tsdf_volume.cpp: leaf keys (a leaf origin as one sortable integer),
-/// a cache of recently seen keys, and the voxel traversal of a ray segment.
+/// @brief Internal to tsdf_volume.cpp and tsdf_integrate.cpp: leaf keys (a leaf origin as one
+/// sortable integer), a cache of recently seen keys, and the voxel traversal of a ray segment.
 #pragma once
 
 #include <openvdb/openvdb.h>

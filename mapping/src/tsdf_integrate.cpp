@@ -1,0 +1,396 @@
+/// @file tsdf_integrate.cpp
+/// @brief TsdfVolume::IntegrateRays: the ray and beam models (strategy in tsdf_volume.h).
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+#include <tbb/task_group.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <limits>
+
+#include "strata/mapping/tsdf_volume.h"
+#include "tsdf_traverse.h"
+
+namespace strata::mapping {
+namespace {
+
+using detail::LeafCoordToOrigin;
+using detail::LeafKey;
+using detail::LeafOriginOfKey;
+using detail::RecentKeys;
+using detail::Traverse;
+using Leaf = detail::Leaf;
+using WeightLeaf = WeightTree::LeafNodeType;
+
+/// Beam sub-rays go out to this many voxels from the axis (a footprint of 129 x 129 voxels).
+constexpr int kMaxSubrayIndex = 64;
+
+}  // namespace
+
+IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
+  const double vs = config_.voxel_m, trunc = config_.truncation_m, band = config_.carve_band_m;
+  IntegrationStats stats;
+
+  // Rays of the batch in scan order, each with its segment and the tile of its hit.
+  // Tiles are columns of kTile x kTile leaves, wider than any ray's band (and beam
+  // footprint) reaches, so a ray writes only into its own tile and the 8 around it.
+  struct Ray {
+    Eigen::Vector3d o, u;
+    double range, s_carve, s_surface, s_end;
+    float w, half_width;  // half_width > 0: beam model
+    int tx, ty;
+  };
+  double max_radius = 0;
+  for (const ScanView& scan : scans) {
+    if (!scan.points_map || !(scan.beam_width_rad > 0)) continue;
+    const double t = std::tan(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+    for (const auto& pf : *scan.points_map) {
+      const double r = (pf.cast<double>() - scan.origin_map).norm();
+      if (std::isfinite(r)) max_radius = std::max(max_radius, r * t);
+    }
+  }
+  const int tile_leaves =
+      static_cast<int>(std::ceil((band + 2 * trunc + max_radius) / (Leaf::DIM * vs))) + 1;
+  // Built in parallel, one slot per point; a point that gives no ray (not finite, or
+  // closer than a voxel) leaves its slot with tx = kNoTile, skipped below.
+  constexpr int kNoTile = std::numeric_limits<int>::min();
+  std::vector<size_t> first_ray(scans.size() + 1, 0);
+  for (size_t i = 0; i < scans.size(); ++i) {
+    first_ray[i + 1] = first_ray[i] + (scans[i].points_map ? scans[i].points_map->size() : 0);
+  }
+  std::vector<Ray> rays(first_ray.back());
+  const auto tile = [&](double x) {
+    return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
+  };
+  std::atomic<size_t> valid_rays{0};
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 8), [&](const auto& range) {
+    size_t valid = 0;
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const ScanView& scan = scans[i];
+      if (!scan.points_map) continue;
+      const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+      Ray* out = rays.data() + first_ray[i];
+      for (const auto& pf : *scan.points_map) {
+        Ray& ray = *out++;
+        const Eigen::Vector3d p = pf.cast<double>();
+        const double r = (p - scan.origin_map).norm();
+        // Points beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m) are not
+        // mapped: their tile and key would wrap.
+        constexpr double kMaxVoxels = double(Leaf::DIM) * (1 << 20) - 64;
+        if (!p.allFinite() || !(r > vs) || !((p / vs).cwiseAbs().maxCoeff() < kMaxVoxels) ||
+            !((scan.origin_map / vs).cwiseAbs().maxCoeff() < kMaxVoxels)) {
+          ray.tx = kNoTile;
+          continue;
+        }
+        ray = {scan.origin_map,
+               (p - scan.origin_map) / r,
+               r,
+               std::max(0.0, r - trunc - band),
+               std::max(0.0, r - trunc),
+               r + trunc,
+               scan.weight,
+               half_width,
+               tile(p.x()),
+               tile(p.y())};
+        ++valid;
+      }
+    }
+    valid_rays += valid;
+  });
+  if (valid_rays == 0) return stats;
+  // Beam model: sub-rays on a square lattice of one voxel spacing across the beam at the
+  // range, out to the -3 dB footprint radius r tan(half width), weighted by the Gaussian
+  // beam pattern; f(direction, weight) for each (the axis excluded).
+  const auto for_each_subray = [vs](const Ray& ray, auto&& f) {
+    if (!(ray.half_width > 0)) return;
+    const double r = ray.range, hw = ray.half_width;
+    const double radius = r * std::tan(hw);
+    const int k_max = static_cast<int>(radius / vs);
+    if (k_max < 1) return;
+    // Lattice axes: the map x axis projected across the beam (so that a downward beam's
+    // lattice lines up with the voxel columns), and the axis x it.
+    Eigen::Vector3d e1 = Eigen::Vector3d::UnitX() - ray.u.x() * ray.u;
+    e1 = e1.norm() > 0.1 ? e1.normalized() : ray.u.unitOrthogonal();
+    const Eigen::Vector3d e2 = ray.u.cross(e1);
+    const double k = -std::log(2.0) / (hw * hw) / (r * r);
+    // The pattern exp(k rho^2) (tan^2(angle) = rho^2 / r^2) is separable over the lattice:
+    // exp(k (a vs)^2) exp(k (b vs)^2), a table of 2 k_max + 1 per beam instead of an exp
+    // per sub-ray.
+    std::array<double, 2 * kMaxSubrayIndex + 1> g;
+    const int kk = std::min(k_max, kMaxSubrayIndex);
+    for (int a = -kk; a <= kk; ++a) g[a + kk] = std::exp(k * (a * vs) * (a * vs));
+    for (int a = -kk; a <= kk; ++a) {
+      for (int b = -kk; b <= kk; ++b) {
+        const double rho2 = (a * a + b * b) * vs * vs;
+        if ((a == 0 && b == 0) || rho2 > radius * radius) continue;
+        const Eigen::Vector3d d = (ray.u + (a * vs / r) * e1 + (b * vs / r) * e2).normalized();
+        f(d, ray.w * static_cast<float>(g[a + kk] * g[b + kk]));
+      }
+    }
+  };
+
+  // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution).
+  tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
+  tbb::enumerable_thread_specific<RecentKeys> needed_recent;
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 512), [&](const auto& range) {
+    auto& out = needed.local();
+    auto& recent = needed_recent.local();
+    // Neighbouring rays (and a beam's sub-rays) share most of their leaves: a key seen
+    // recently is not pushed again, which keeps the lists short.
+    const auto add = [&](const openvdb::Coord& leaf) {
+      const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
+      if (recent.Insert(key)) out.push_back(key);
+      return true;
+    };
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const Ray& ray = rays[i];
+      if (ray.tx == kNoTile) continue;
+      Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+      if (ray.half_width > 0) {
+        for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
+          Traverse(ray.o, d, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+        });
+      }
+    }
+  });
+  // Which of them are missing is asked in parallel (lookups only: the tree does not change
+  // until all are answered); most exist already, and looking them up one by one on a
+  // single thread was a quarter of the call. The missing ones are made on this thread
+  // while the others sort the rays by tile (below): making them is the only topology
+  // change. The keys need no sort (a duplicate is only looked up again), and the sdf and
+  // weight trees always have the same leaves.
+  std::vector<uint64_t> missing;
+  {
+    tbb::enumerable_thread_specific<std::vector<uint64_t>> found;
+    std::vector<const std::vector<uint64_t>*> lists;
+    for (const auto& keys : needed) lists.push_back(&keys);
+    tbb::parallel_for(size_t{0}, lists.size(), [&](size_t l) {
+      const auto& keys = *lists[l];
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, keys.size(), 4096), [&](const auto& range) {
+        auto acc = sdf_->getConstAccessor();
+        auto& out = found.local();
+        for (size_t i = range.begin(); i != range.end(); ++i) {
+          if (!acc.probeConstLeaf(LeafOriginOfKey(keys[i]))) out.push_back(keys[i]);
+        }
+      });
+    });
+    for (const auto& v : found) missing.insert(missing.end(), v.begin(), v.end());
+  }
+  const auto make_leaves = [&] {
+    auto sdf_acc = sdf_->getAccessor();
+    auto w_acc = weight_->getAccessor();
+    for (uint64_t key : missing) {
+      const openvdb::Coord origin = LeafOriginOfKey(key);
+      sdf_acc.touchLeaf(origin);
+      w_acc.touchLeaf(origin);
+    }
+  };
+
+  // 2. Rays by tile (batch order within a tile), tiles by colour (tx mod 3,
+  //    ty mod 3). Tiles of one colour are 3 tiles apart, so their rays never write the
+  //    same leaf: each colour's tiles run in parallel, the colours one after another.
+  //    The order of updates is fixed by the data, so the result does not depend on the
+  //    number of threads.
+  struct Item {
+    uint64_t tile;  // (tx, ty), each offset to unsigned
+    uint32_t ray;
+    bool operator<(const Item& o) const { return tile != o.tile ? tile < o.tile : ray < o.ray; }
+  };
+  struct Tile {
+    size_t begin, end;
+    int color;
+  };
+  std::vector<Item> order(rays.size());
+  std::vector<Tile> tiles;
+  const auto make_order = [&] {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 4096), [&](const auto& range) {
+      for (size_t i = range.begin(); i != range.end(); ++i) {
+        const Ray& ray = rays[i];
+        const uint64_t key = ray.tx == kNoTile
+                                 ? ~uint64_t{0}
+                                 : uint64_t{static_cast<uint32_t>(ray.tx) ^ 0x80000000u} << 32 |
+                                       (static_cast<uint32_t>(ray.ty) ^ 0x80000000u);
+        order[i] = {key, static_cast<uint32_t>(i)};
+      }
+    });
+    tbb::parallel_sort(order.begin(), order.end());
+    order.resize(valid_rays);  // the skipped slots sort last
+    for (size_t i = 0; i < order.size();) {
+      size_t j = i;
+      while (j < order.size() && order[j].tile == order[i].tile) ++j;
+      const Ray& first = rays[order[i].ray];
+      const int cx = ((first.tx % 3) + 3) % 3, cy = ((first.ty % 3) + 3) % 3;
+      tiles.push_back({i, j, cx * 3 + cy});
+      i = j;
+    }
+  };
+  tbb::task_group group;
+  group.run(make_order);
+  make_leaves();
+  group.wait();
+
+  const float erosion = config_.carve_erosion, keep = config_.carve_keep;
+  const float w_step = weight_step_, inv_w_step = inv_weight_step_;
+  const float max_code = max_weight_code_;
+  const float ftrunc = static_cast<float>(trunc);
+  const double carve_inside = config_.carve_inside_m;
+  std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
+  tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
+  tbb::enumerable_thread_specific<RecentKeys> touched_recent, warmed_recent;
+  tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
+  for (int color = 0; color < 9; ++color) {
+    std::vector<size_t> mine;
+    for (size_t t = 0; t < tiles.size(); ++t) {
+      if (tiles[t].color == color) mine.push_back(t);
+    }
+    tbb::parallel_for(size_t{0}, mine.size(), [&](size_t m) {
+      const Tile& tile = tiles[mine[m]];
+      auto sdf_acc = sdf_->getAccessor();
+      auto w_acc = weight_->getAccessor();
+      auto& leaves = touched.local();
+      auto& recent = touched_recent.local();
+      auto& warmed = warmed_recent.local();
+      auto& bbox = touched_bbox.local();
+      uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
+      for (size_t k = tile.begin; k < tile.end; ++k) {
+        const Ray& ray = rays[order[k].ray];
+        uint64_t last = ~0ull;
+        // The carve band only matters where it crosses mapped leaves: look at leaf
+        // resolution first and march voxels only if there are some.
+        bool mapped = false;
+        if (ray.s_surface > ray.s_carve) {
+          Traverse(
+              ray.o, ray.u, ray.s_carve, ray.s_surface, vs * Leaf::DIM,
+              [&](const openvdb::Coord& leaf) {
+                mapped = sdf_acc.probeConstLeaf(LeafCoordToOrigin(leaf)) != nullptr;
+                return !mapped;
+              },
+              0.5 / Leaf::DIM);
+        }
+        const auto march = [&](const Eigen::Vector3d& u, double s0, float w, bool measured) {
+          // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
+          const double c0 = ray.range + ray.o.dot(u);
+          const Eigen::Vector3d uv = vs * u;
+          // The leaves of the voxel: looked up once per leaf the ray enters (a ray spends
+          // several voxels in each).
+          openvdb::Coord leaf_origin(std::numeric_limits<int>::max());
+          Leaf* leaf = nullptr;
+          WeightLeaf* wleaf = nullptr;
+          float* dv = nullptr;  // their values, written in place
+          uint16_t* wv = nullptr;
+          uint64_t leaf_key = 0;
+          // A ray's voxels are monotone along each axis, so the bounding box of those it
+          // wrote is that of the first and the last.
+          openvdb::Coord first_written, last_written;
+          bool wrote = false;
+          Traverse(ray.o, u, s0, ray.s_end, vs, [&](const openvdb::Coord& ijk) {
+            const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
+            if (sdf < -trunc) return false;
+            const openvdb::Coord origin(ijk.x() & ~7, ijk.y() & ~7, ijk.z() & ~7);
+            if (origin != leaf_origin) {
+              leaf_origin = origin;
+              leaf = sdf_acc.probeLeaf(ijk);
+              wleaf = leaf ? w_acc.probeLeaf(ijk) : nullptr;
+              dv = leaf ? leaf->buffer().data() : nullptr;
+              wv = wleaf ? wleaf->buffer().data() : nullptr;
+              leaf_key = LeafKey(ijk);
+              // Waiting for the leaf buffers' cache lines is most of the march's time: on a
+              // thread's first visit of a leaf, ask for all of them at once (a band covers
+              // most of the leaf, and the rays after this one will need the rest).
+              if (leaf && wleaf && warmed.Insert(leaf_key)) {
+                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
+                  __builtin_prefetch(dv + i, 1);
+                }
+                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(uint16_t))) {
+                  __builtin_prefetch(wv + i, 1);
+                }
+              }
+            }
+            if (!leaf) return true;  // carve band over unmapped space
+            const openvdb::Index off = Leaf::coordToOffset(ijk);
+            const bool on = leaf->isValueOn(off);
+            // Loaded and selected without branches: whether a voxel is on is as good as
+            // random along a ray, and a mispredicted branch costs more than the work.
+            const float D = dv[off], W_stored = float(wv[off]) * w_step;
+            const float W = on ? W_stored : 0.0f;
+            if (sdf <= trunc) {
+              // Held solid, measured well in front of the surface: erode, then average.
+              const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
+              const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
+              n_carved += erode;
+              // Weighted running average, weight capped (Curless & Levoy 1996).
+              const float d = static_cast<float>(sdf), w_new = W_old + w;
+              const float avg = (W_old * D + w * d) / w_new;
+              // The code of the new weight: to the nearest step, capped at w_max's code,
+              // and at least one (an observed voxel has a weight). The average above
+              // used the old code's weight.
+              const uint16_t code = static_cast<uint16_t>(
+                  std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
+              dv[off] = W_old > 0 ? avg : d;
+              wv[off] = code;
+              leaf->setActiveState(off, true);
+              wleaf->setActiveState(off, true);
+              ++n_surface;
+            } else if (on && W > 0 && D <= 0) {
+              // Free space through a voxel held solid: erode it.
+              const float w_left = W * keep - erosion * w;
+              // Rounded to the step: one that rounds to nothing is gone.
+              const uint16_t code =
+                  w_left > 0 ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
+                             : uint16_t{0};
+              ++n_carved;
+              if (code == 0) {
+                dv[off] = ftrunc, wv[off] = 0;
+                leaf->setActiveState(off, false);
+                wleaf->setActiveState(off, false);
+                ++n_removed;
+              } else {
+                wv[off] = code;
+                wleaf->setActiveState(off, true);
+              }
+            } else {
+              return true;
+            }
+            if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
+            if (!wrote) first_written = ijk, wrote = true;
+            last_written = ijk;
+            return true;
+          });
+          if (wrote) bbox.expand(first_written), bbox.expand(last_written);
+        };
+        march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w, true);
+        ++n_rays;
+        for_each_subray(ray, [&](const Eigen::Vector3d& d, float w) {
+          march(d, ray.s_surface, w, false);
+          ++n_rays;
+        });
+      }
+      surface_updates += n_surface;
+      total_rays += n_rays;
+      carved += n_carved;
+      removed += n_removed;
+    });
+  }
+  stats.rays = total_rays;
+  stats.surface_updates = surface_updates;
+  stats.carved = carved;
+  stats.removed = removed;
+
+  // 3. Change tracking: the leaves written and the voxels' bounding box.
+  std::vector<uint64_t> keys;
+  for (auto& v : touched) keys.insert(keys.end(), v.begin(), v.end());
+  tbb::parallel_sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  ChangeSet cs;
+  cs.leaves.reserve(keys.size());
+  for (uint64_t key : keys) cs.leaves.push_back(LeafOriginOfKey(key));
+  for (const auto& b : touched_bbox) cs.bbox.expand(b);
+  pending_.Merge(cs);
+  return stats;
+}
+
+}  // namespace strata::mapping
