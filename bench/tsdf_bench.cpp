@@ -11,8 +11,11 @@
 // and whichever integrator ran first paid it (earlier sessions' baseline did).
 // Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
 //   TSDF_BENCH_NO_BEAM=1: skip the beam model (the slow one)
+//   TSDF_BENCH_REPEAT=N: run the ray model N times (each run prints its own line), to see
+//   this VM's variation against the one peer run
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -193,24 +196,28 @@ int main(int argc, char** argv) {
                 points / t, static_cast<unsigned long long>(n),
                 double(sdf->memUsage() + w->memUsage()) / n);
   }
-  for (double band : {0.0, 3.0}) {
-    mapping::TsdfConfig config;
-    config.carve_band_m = band;
-    mapping::TsdfVolume volume(config);
-    t0 = std::chrono::steady_clock::now();
-    for (size_t i = 0; i < scans.size(); i += kBatch) {
-      std::vector<mapping::ScanView> views;
-      for (size_t k = i; k < std::min(scans.size(), i + kBatch); ++k) {
-        views.push_back({scans[k].origin_map, &scans[k].points_map, 1.0f});
+  const char* repeat_env = std::getenv("TSDF_BENCH_REPEAT");
+  const int repeat = repeat_env ? std::clamp(std::atoi(repeat_env), 1, 100) : 1;
+  for (int rep = 0; rep < repeat; ++rep) {
+    for (double band : {0.0, 3.0}) {
+      mapping::TsdfConfig config;
+      config.carve_band_m = band;
+      mapping::TsdfVolume volume(config);
+      t0 = std::chrono::steady_clock::now();
+      for (size_t i = 0; i < scans.size(); i += kBatch) {
+        std::vector<mapping::ScanView> views;
+        for (size_t k = i; k < std::min(scans.size(), i + kBatch); ++k) {
+          views.push_back({scans[k].origin_map, &scans[k].points_map, 1.0f});
+        }
+        volume.IntegrateRays(views);
       }
-      volume.IntegrateRays(views);
+      const double t = Seconds(t0);
+      const auto n = volume.ActiveVoxels();
+      char name[64];
+      std::snprintf(name, sizeof name, "strata rays, carve band %.1f m", band);
+      std::printf("%-34s %10.2f %12.0f %14llu %12.1f  (%.2fx vdbfusion)\n", name, t, points / t,
+                  static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n, t_peer / t);
     }
-    const double t = Seconds(t0);
-    const auto n = volume.ActiveVoxels();
-    char name[64];
-    std::snprintf(name, sizeof name, "strata rays, carve band %.1f m", band);
-    std::printf("%-34s %10.2f %12.0f %14llu %12.1f  (%.2fx vdbfusion)\n", name, t, points / t,
-                static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n, t_peer / t);
   }
   if (!std::getenv("TSDF_BENCH_NO_BEAM")) {
     // Beam model (cone of the ping's beam width), carve band on.

@@ -11,6 +11,8 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <unordered_map>
 
 #include "strata/mapping/tsdf_volume.h"
 #include "tsdf_traverse.h"
@@ -23,8 +25,29 @@ using detail::LeafKey;
 using detail::LeafOriginOfKey;
 using detail::RecentKeys;
 using detail::Traverse;
+using detail::TraverseVoxels;
 using Leaf = detail::Leaf;
 using WeightLeaf = WeightTree::LeafNodeType;
+
+/// A thread's direct-mapped cache of the leaf pairs (sdf, weight) it has looked up in one
+/// IntegrateRays call, with their buffers: a hit skips both trees' accessors. Valid for
+/// the march only, while no leaf is added or removed.
+class LeafCache {
+ public:
+  struct Entry {
+    uint64_t key = ~uint64_t{0};  // never a LeafKey (63 bits used)
+    Leaf* sdf = nullptr;
+    WeightLeaf* w = nullptr;
+    float* dv = nullptr;
+    uint16_t* wv = nullptr;
+  };
+  LeafCache() : slots_(size_t{1} << kBits) {}
+  Entry& At(uint64_t key) { return slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)]; }
+
+ private:
+  static constexpr int kBits = 10;
+  std::vector<Entry> slots_;
+};
 
 /// Beam sub-rays go out to this many voxels from the axis (a footprint of 129 x 129 voxels).
 constexpr int kMaxSubrayIndex = 64;
@@ -66,42 +89,6 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   const auto tile = [&](double x) {
     return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
   };
-  std::atomic<size_t> valid_rays{0};
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 8), [&](const auto& range) {
-    size_t valid = 0;
-    for (size_t i = range.begin(); i != range.end(); ++i) {
-      const ScanView& scan = scans[i];
-      if (!scan.points_map) continue;
-      const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
-      Ray* out = rays.data() + first_ray[i];
-      for (const auto& pf : *scan.points_map) {
-        Ray& ray = *out++;
-        const Eigen::Vector3d p = pf.cast<double>();
-        const double r = (p - scan.origin_map).norm();
-        // Points beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m) are not
-        // mapped: their tile and key would wrap.
-        constexpr double kMaxVoxels = double(Leaf::DIM) * (1 << 20) - 64;
-        if (!p.allFinite() || !(r > vs) || !((p / vs).cwiseAbs().maxCoeff() < kMaxVoxels) ||
-            !((scan.origin_map / vs).cwiseAbs().maxCoeff() < kMaxVoxels)) {
-          ray.tx = kNoTile;
-          continue;
-        }
-        ray = {scan.origin_map,
-               (p - scan.origin_map) / r,
-               r,
-               std::max(0.0, r - trunc - band),
-               std::max(0.0, r - trunc),
-               r + trunc,
-               scan.weight,
-               half_width,
-               tile(p.x()),
-               tile(p.y())};
-        ++valid;
-      }
-    }
-    valid_rays += valid;
-  });
-  if (valid_rays == 0) return stats;
   // Beam model: sub-rays on a square lattice of one voxel spacing across the beam at the
   // range, out to the -3 dB footprint radius r tan(half width), weighted by the Gaussian
   // beam pattern; f(direction, weight) for each (the axis excluded).
@@ -133,36 +120,114 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     }
   };
 
-  // 1. The leaves the truncation bands need, found in parallel (DDA at leaf resolution).
+  // The leaves the truncation bands need are found as the rays are made (DDA at leaf
+  // resolution). Neighbouring rays (and a beam's sub-rays) share most of their leaves: a
+  // key seen recently is not pushed again, which keeps the lists short.
   tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
   tbb::enumerable_thread_specific<RecentKeys> needed_recent;
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 512), [&](const auto& range) {
-    auto& out = needed.local();
+  std::atomic<size_t> valid_rays{0};
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 8), [&](const auto& range) {
+    size_t valid = 0;
+    auto& needed_out = needed.local();
     auto& recent = needed_recent.local();
-    // Neighbouring rays (and a beam's sub-rays) share most of their leaves: a key seen
-    // recently is not pushed again, which keeps the lists short.
     const auto add = [&](const openvdb::Coord& leaf) {
       const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
-      if (recent.Insert(key)) out.push_back(key);
+      if (recent.Insert(key)) needed_out.push_back(key);
       return true;
     };
     for (size_t i = range.begin(); i != range.end(); ++i) {
-      const Ray& ray = rays[i];
-      if (ray.tx == kNoTile) continue;
-      Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
-      if (ray.half_width > 0) {
+      const ScanView& scan = scans[i];
+      if (!scan.points_map) continue;
+      const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+      Ray* out = rays.data() + first_ray[i];
+      for (const auto& pf : *scan.points_map) {
+        Ray& ray = *out++;
+        const Eigen::Vector3d p = pf.cast<double>();
+        const double r = (p - scan.origin_map).norm();
+        // Points beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m) are not
+        // mapped: their tile and key would wrap.
+        constexpr double kMaxVoxels = double(Leaf::DIM) * (1 << 20) - 64;
+        if (!p.allFinite() || !(r > vs) || !((p / vs).cwiseAbs().maxCoeff() < kMaxVoxels) ||
+            !((scan.origin_map / vs).cwiseAbs().maxCoeff() < kMaxVoxels)) {
+          ray.tx = kNoTile;
+          continue;
+        }
+        ray = {scan.origin_map,
+               (p - scan.origin_map) / r,
+               r,
+               std::max(0.0, r - trunc - band),
+               std::max(0.0, r - trunc),
+               r + trunc,
+               scan.weight,
+               half_width,
+               tile(p.x()),
+               tile(p.y())};
+        ++valid;
+        Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
           Traverse(ray.o, d, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
         });
       }
     }
+    valid_rays += valid;
   });
-  // Which of them are missing is asked in parallel (lookups only: the tree does not change
-  // until all are answered); most exist already, and looking them up one by one on a
-  // single thread was a quarter of the call. The missing ones are made on this thread
-  // while the others sort the rays by tile (below): making them is the only topology
-  // change. The keys need no sort (a duplicate is only looked up again), and the sdf and
-  // weight trees always have the same leaves.
+  if (valid_rays == 0) return stats;
+  // 1. Rays by tile (batch order within a tile), tiles by colour (tx mod 3,
+  //    ty mod 3). Tiles of one colour are 3 tiles apart, so their rays never write the
+  //    same leaf: each colour's tiles run in parallel, the colours one after another.
+  //    The order of updates is fixed by the data, so the result does not depend on the
+  //    number of threads.
+  struct Tile {
+    size_t begin, end;
+    int color;
+  };
+  std::vector<uint32_t> order;  // ray indices, by tile
+  std::vector<Tile> tiles;
+  // A counting sort (stable, so batch order within a tile): the tiles are numbered in the
+  // order they first appear, then counted and the rays placed. A batch has some hundreds
+  // of tiles and neighbouring rays mostly share one, so the map is rarely asked.
+  const auto make_order = [&] {
+    std::vector<uint32_t> tile_of(rays.size());
+    std::unordered_map<uint64_t, uint32_t> index;
+    std::vector<size_t> count;
+    uint64_t last_key = 0;
+    uint32_t last = 0;
+    bool have_last = false;  // every key is possible (tile (-1, -1) is all ones)
+    for (size_t i = 0; i < rays.size(); ++i) {
+      const Ray& ray = rays[i];
+      if (ray.tx == kNoTile) continue;
+      const uint64_t key =
+          uint64_t{static_cast<uint32_t>(ray.tx)} << 32 | static_cast<uint32_t>(ray.ty);
+      if (!have_last || key != last_key) {
+        last_key = key, have_last = true;
+        last = index.try_emplace(key, static_cast<uint32_t>(tiles.size())).first->second;
+        if (last == tiles.size()) {
+          const int cx = ((ray.tx % 3) + 3) % 3, cy = ((ray.ty % 3) + 3) % 3;
+          tiles.push_back({0, 0, cx * 3 + cy});
+          count.push_back(0);
+        }
+      }
+      tile_of[i] = last;
+      ++count[last];
+    }
+    size_t begin = 0;
+    for (size_t t = 0; t < tiles.size(); ++t) {
+      tiles[t].begin = tiles[t].end = begin;
+      begin += count[t];
+    }
+    order.resize(valid_rays);
+    for (size_t i = 0; i < rays.size(); ++i) {
+      if (rays[i].tx != kNoTile) order[tiles[tile_of[i]].end++] = static_cast<uint32_t>(i);
+    }
+  };
+  // Done on one thread while the others look up the leaves the bands need (2).
+  tbb::task_group group;
+  group.run(make_order);
+
+  // 2. Which of the leaves the bands need are missing is asked in parallel (lookups only:
+  //    the tree does not change until all are answered); most exist already. The keys
+  //    need no sort here (a duplicate is only looked up again), and the sdf and weight
+  //    trees always have the same leaves.
   std::vector<uint64_t> missing;
   {
     tbb::enumerable_thread_specific<std::vector<uint64_t>> found;
@@ -180,59 +245,39 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     });
     for (const auto& v : found) missing.insert(missing.end(), v.begin(), v.end());
   }
+  // The missing leaves are built in parallel (allocating and filling them was most of
+  // the serial time), each with the value and state of the tile it replaces, as
+  // touchLeaf would; only putting them in the trees is serial (below).
+  tbb::parallel_sort(missing.begin(), missing.end());
+  missing.erase(std::unique(missing.begin(), missing.end()), missing.end());
+  std::vector<std::unique_ptr<Leaf>> new_leaves(missing.size());
+  std::vector<std::unique_ptr<WeightLeaf>> new_wleaves(missing.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, missing.size(), 256), [&](const auto& range) {
+    auto sdf_acc = sdf_->getConstAccessor();
+    auto w_acc = weight_->getConstAccessor();
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const openvdb::Coord origin = LeafOriginOfKey(missing[i]);
+      float d = 0;
+      const bool d_on = sdf_acc.probeValue(origin, d);
+      uint16_t w = 0;
+      const bool w_on = w_acc.probeValue(origin, w);
+      new_leaves[i] = std::make_unique<Leaf>(origin, d, d_on);
+      new_wleaves[i] = std::make_unique<WeightLeaf>(origin, w, w_on);
+    }
+  });
   const auto make_leaves = [&] {
     auto sdf_acc = sdf_->getAccessor();
     auto w_acc = weight_->getAccessor();
-    for (uint64_t key : missing) {
-      const openvdb::Coord origin = LeafOriginOfKey(key);
-      sdf_acc.touchLeaf(origin);
-      w_acc.touchLeaf(origin);
+    for (size_t i = 0; i < missing.size(); ++i) {
+      sdf_acc.addLeaf(new_leaves[i].release());
+      w_acc.addLeaf(new_wleaves[i].release());
     }
   };
 
-  // 2. Rays by tile (batch order within a tile), tiles by colour (tx mod 3,
-  //    ty mod 3). Tiles of one colour are 3 tiles apart, so their rays never write the
-  //    same leaf: each colour's tiles run in parallel, the colours one after another.
-  //    The order of updates is fixed by the data, so the result does not depend on the
-  //    number of threads.
-  struct Item {
-    uint64_t tile;  // (tx, ty), each offset to unsigned
-    uint32_t ray;
-    bool operator<(const Item& o) const { return tile != o.tile ? tile < o.tile : ray < o.ray; }
-  };
-  struct Tile {
-    size_t begin, end;
-    int color;
-  };
-  std::vector<Item> order(rays.size());
-  std::vector<Tile> tiles;
-  const auto make_order = [&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 4096), [&](const auto& range) {
-      for (size_t i = range.begin(); i != range.end(); ++i) {
-        const Ray& ray = rays[i];
-        const uint64_t key = ray.tx == kNoTile
-                                 ? ~uint64_t{0}
-                                 : uint64_t{static_cast<uint32_t>(ray.tx) ^ 0x80000000u} << 32 |
-                                       (static_cast<uint32_t>(ray.ty) ^ 0x80000000u);
-        order[i] = {key, static_cast<uint32_t>(i)};
-      }
-    });
-    tbb::parallel_sort(order.begin(), order.end());
-    order.resize(valid_rays);  // the skipped slots sort last
-    for (size_t i = 0; i < order.size();) {
-      size_t j = i;
-      while (j < order.size() && order[j].tile == order[i].tile) ++j;
-      const Ray& first = rays[order[i].ray];
-      const int cx = ((first.tx % 3) + 3) % 3, cy = ((first.ty % 3) + 3) % 3;
-      tiles.push_back({i, j, cx * 3 + cy});
-      i = j;
-    }
-  };
-  tbb::task_group group;
-  group.run(make_order);
   make_leaves();
   group.wait();
 
+  // 3. The march, one colour after another.
   const float erosion = config_.carve_erosion, keep = config_.carve_keep;
   const float w_step = weight_step_, inv_w_step = inv_weight_step_;
   const float max_code = max_weight_code_;
@@ -240,7 +285,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   const double carve_inside = config_.carve_inside_m;
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
-  tbb::enumerable_thread_specific<RecentKeys> touched_recent, warmed_recent;
+  tbb::enumerable_thread_specific<RecentKeys> touched_recent;
+  tbb::enumerable_thread_specific<LeafCache> leaf_cache;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
   for (int color = 0; color < 9; ++color) {
     std::vector<size_t> mine;
@@ -253,11 +299,11 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
       auto& recent = touched_recent.local();
-      auto& warmed = warmed_recent.local();
+      auto& cache = leaf_cache.local();
       auto& bbox = touched_bbox.local();
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
-        const Ray& ray = rays[order[k].ray];
+        const Ray& ray = rays[order[k]];
         uint64_t last = ~0ull;
         // The carve band only matters where it crosses mapped leaves: look at leaf
         // resolution first and march voxels only if there are some.
@@ -277,7 +323,6 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           const Eigen::Vector3d uv = vs * u;
           // The leaves of the voxel: looked up once per leaf the ray enters (a ray spends
           // several voxels in each).
-          openvdb::Coord leaf_origin(std::numeric_limits<int>::max());
           Leaf* leaf = nullptr;
           WeightLeaf* wleaf = nullptr;
           float* dv = nullptr;  // their values, written in place
@@ -287,79 +332,85 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           // wrote is that of the first and the last.
           openvdb::Coord first_written, last_written;
           bool wrote = false;
-          Traverse(ray.o, u, s0, ray.s_end, vs, [&](const openvdb::Coord& ijk) {
-            const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
-            if (sdf < -trunc) return false;
-            const openvdb::Coord origin(ijk.x() & ~7, ijk.y() & ~7, ijk.z() & ~7);
-            if (origin != leaf_origin) {
-              leaf_origin = origin;
-              leaf = sdf_acc.probeLeaf(ijk);
-              wleaf = leaf ? w_acc.probeLeaf(ijk) : nullptr;
-              dv = leaf ? leaf->buffer().data() : nullptr;
-              wv = wleaf ? wleaf->buffer().data() : nullptr;
-              leaf_key = LeafKey(ijk);
-              // Waiting for the leaf buffers' cache lines is most of the march's time: on a
-              // thread's first visit of a leaf, ask for all of them at once (a band covers
-              // most of the leaf, and the rays after this one will need the rest).
-              if (leaf && wleaf && warmed.Insert(leaf_key)) {
+          const auto enter = [&](openvdb::Coord ijk) {
+            leaf_key = LeafKey(ijk);
+            LeafCache::Entry& e = cache.At(leaf_key);
+            if (e.key != leaf_key) {
+              e.key = leaf_key;
+              e.sdf = sdf_acc.probeLeaf(ijk);
+              e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
+              e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
+              e.wv = e.w ? e.w->buffer().data() : nullptr;
+              // Waiting for the leaf buffers' cache lines is most of the march's time: on
+              // a thread's first visit of a leaf, ask for all of them at once (a band
+              // covers most of the leaf, and the rays after this one will need the rest).
+              if (e.dv && e.wv) {
                 for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
-                  __builtin_prefetch(dv + i, 1);
+                  __builtin_prefetch(e.dv + i, 1);
                 }
                 for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(uint16_t))) {
-                  __builtin_prefetch(wv + i, 1);
+                  __builtin_prefetch(e.wv + i, 1);
                 }
               }
             }
-            if (!leaf) return true;  // carve band over unmapped space
-            const openvdb::Index off = Leaf::coordToOffset(ijk);
-            const bool on = leaf->isValueOn(off);
-            // Loaded and selected without branches: whether a voxel is on is as good as
-            // random along a ray, and a mispredicted branch costs more than the work.
-            const float D = dv[off], W_stored = float(wv[off]) * w_step;
-            const float W = on ? W_stored : 0.0f;
-            if (sdf <= trunc) {
-              // Held solid, measured well in front of the surface: erode, then average.
-              const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
-              const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
-              n_carved += erode;
-              // Weighted running average, weight capped (Curless & Levoy 1996).
-              const float d = static_cast<float>(sdf), w_new = W_old + w;
-              const float avg = (W_old * D + w * d) / w_new;
-              // The code of the new weight: to the nearest step, capped at w_max's code,
-              // and at least one (an observed voxel has a weight). The average above
-              // used the old code's weight.
-              const uint16_t code = static_cast<uint16_t>(
-                  std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
-              dv[off] = W_old > 0 ? avg : d;
-              wv[off] = code;
-              leaf->setActiveState(off, true);
-              wleaf->setActiveState(off, true);
-              ++n_surface;
-            } else if (on && W > 0 && D <= 0) {
-              // Free space through a voxel held solid: erode it.
-              const float w_left = W * keep - erosion * w;
-              // Rounded to the step: one that rounds to nothing is gone.
-              const uint16_t code =
-                  w_left > 0 ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
-                             : uint16_t{0};
-              ++n_carved;
-              if (code == 0) {
-                dv[off] = ftrunc, wv[off] = 0;
-                leaf->setActiveState(off, false);
-                wleaf->setActiveState(off, false);
-                ++n_removed;
-              } else {
-                wv[off] = code;
-                wleaf->setActiveState(off, true);
-              }
-            } else {
-              return true;
-            }
-            if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
-            if (!wrote) first_written = ijk, wrote = true;
-            last_written = ijk;
-            return true;
-          });
+            leaf = e.sdf, wleaf = e.w, dv = e.dv, wv = e.wv;
+          };
+          TraverseVoxels(
+              ray.o, u, s0, ray.s_end, vs, enter,
+              [&](const openvdb::Coord& ijk, openvdb::Index off) {
+                const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
+                if (sdf < -trunc) return false;
+                if (!leaf) return true;  // carve band over unmapped space
+
+                const bool on = leaf->isValueOn(off);
+                // Loaded and selected without branches: whether a voxel is on is as good as
+                // random along a ray, and a mispredicted branch costs more than the work.
+                const float D = dv[off], W_stored = float(wv[off]) * w_step;
+                const float W = on ? W_stored : 0.0f;
+                if (sdf <= trunc) {
+                  // Held solid, measured well in front of the surface: erode, then average.
+                  const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
+                  const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
+                  n_carved += erode;
+                  // Weighted running average, weight capped (Curless & Levoy 1996).
+                  const float d = static_cast<float>(sdf), w_new = W_old + w;
+                  const float avg = (W_old * D + w * d) / w_new;
+                  // The code of the new weight: to the nearest step, capped at w_max's code,
+                  // and at least one (an observed voxel has a weight). The average above
+                  // used the old code's weight.
+                  const uint16_t code = static_cast<uint16_t>(
+                      std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
+                  dv[off] = W_old > 0 ? avg : d;
+                  wv[off] = code;
+                  leaf->setActiveState(off, true);
+                  wleaf->setActiveState(off, true);
+                  ++n_surface;
+                } else if (on && W > 0 && D <= 0) {
+                  // Free space through a voxel held solid: erode it.
+                  const float w_left = W * keep - erosion * w;
+                  // Rounded to the step: one that rounds to nothing is gone.
+                  const uint16_t code =
+                      w_left > 0
+                          ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
+                          : uint16_t{0};
+                  ++n_carved;
+                  if (code == 0) {
+                    dv[off] = ftrunc, wv[off] = 0;
+                    leaf->setActiveState(off, false);
+                    wleaf->setActiveState(off, false);
+                    ++n_removed;
+                  } else {
+                    wv[off] = code;
+                    wleaf->setActiveState(off, true);
+                  }
+                } else {
+                  return true;
+                }
+                if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
+                if (!wrote) first_written = ijk, wrote = true;
+                last_written = ijk;
+                return true;
+              });
           if (wrote) bbox.expand(first_written), bbox.expand(last_written);
         };
         march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w, true);
@@ -380,7 +431,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   stats.carved = carved;
   stats.removed = removed;
 
-  // 3. Change tracking: the leaves written and the voxels' bounding box.
+  // 4. Change tracking: the leaves written and the voxels' bounding box.
   std::vector<uint64_t> keys;
   for (auto& v : touched) keys.insert(keys.end(), v.begin(), v.end());
   tbb::parallel_sort(keys.begin(), keys.end());

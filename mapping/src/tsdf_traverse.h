@@ -98,4 +98,70 @@ void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, dou
   }
 }
 
+/// Traverse at voxel resolution (shift 0.5) that also follows the voxel's place in its
+/// leaf: enter(ijk) when the ray enters a leaf (the first included), then f(ijk, offset)
+/// for each voxel, offset being Leaf::coordToOffset(ijk), kept by stepping rather than
+/// recomputed; stops early if f returns false. Visits the cells Traverse visits, in order.
+template <class Enter, class F>
+void TraverseVoxels(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1,
+                    double vs, Enter&& enter, F&& f) {
+  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(0.5);
+  openvdb::Coord ijk(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
+                     static_cast<int>(std::floor(q0.z())));
+  int step[3], d_offset[3], entry[3];
+  double t_max[3], t_delta[3];
+  constexpr int kDim = int(Leaf::DIM), kMask = kDim - 1;
+  constexpr int kStride[3] = {kDim * kDim, kDim, 1};
+  for (int a = 0; a < 3; ++a) {
+    if (u[a] > 0) {
+      step[a] = 1;
+      t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
+      t_delta[a] = vs / u[a];
+    } else if (u[a] < 0) {
+      step[a] = -1;
+      t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
+      t_delta[a] = -vs / u[a];
+    } else {
+      step[a] = 0;
+      t_max[a] = INFINITY;
+      t_delta[a] = INFINITY;
+    }
+    d_offset[a] = step[a] * kStride[a];
+    // The local coordinate a step along a lands on when it leaves the leaf.
+    entry[a] = step[a] > 0 ? 0 : kMask;
+  }
+  if (!(s0 <= s1)) return;
+  // The state in scalars, and the axis picked without branches (it is as good as random
+  // from step to step): the same choice, and so the same cells, as Traverse's.
+  int x = ijk.x(), y = ijk.y(), z = ijk.z();
+  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
+  const double dx = t_delta[0], dy = t_delta[1], dz = t_delta[2];
+  const int sx = step[0], sy = step[1], sz = step[2];
+  const int ox = d_offset[0], oy = d_offset[1], oz = d_offset[2];
+  const int ex = entry[0], ey = entry[1], ez = entry[2];
+  enter(ijk);
+  openvdb::Index offset = Leaf::coordToOffset(ijk);
+  while (true) {
+    if (!f(openvdb::Coord(x, y, z), offset)) return;
+    const bool c01 = tx < ty, c02 = tx < tz, c12 = ty < tz;
+    const bool ax = c01 & c02, ay = !c01 & c12, az = !(ax | ay);
+    const double t = ax ? tx : (ay ? ty : tz);
+    if (!(t <= s1)) return;
+    tx = ax ? tx + dx : tx;
+    ty = ay ? ty + dy : ty;
+    tz = az ? tz + dz : tz;
+    x += ax ? sx : 0;
+    y += ay ? sy : 0;
+    z += az ? sz : 0;
+    const bool crossed = ax ? (x & kMask) == ex : (ay ? (y & kMask) == ey : (z & kMask) == ez);
+    if (crossed) {
+      const openvdb::Coord c(x, y, z);
+      enter(c);
+      offset = Leaf::coordToOffset(c);
+    } else {
+      offset += ax ? ox : (ay ? oy : oz);
+    }
+  }
+}
+
 }  // namespace strata::mapping::detail

@@ -5,8 +5,10 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <random>
 #include <set>
 
+#include "../../mapping/src/tsdf_traverse.h"
 #include "strata/mapping/heightmap.h"
 
 namespace strata::mapping {
@@ -237,6 +239,54 @@ TEST(Tsdf, SameResultForAnyThreadCountAndChangesAreTracked) {
                                    }));
   }
   EXPECT_TRUE(a.TakeChanges().empty());
+}
+
+/// The march's leaf-aware traversal against the plain DDA: the same voxels in the same
+/// order, each with its offset in its leaf, a leaf entered exactly where the leaf changes,
+/// and an early stop honoured. Random rays, axis-parallel ones and negative coordinates
+/// included, segments long enough to cross many leaves.
+TEST(Tsdf, LeafLocalTraversalVisitsTheVoxelsOfTheDda) {
+  using detail::Leaf;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> pos(-20.0, 20.0), dir(-1.0, 1.0), len(0.0, 6.0);
+  const double vs = 0.1;
+  for (int trial = 0; trial < 2000; ++trial) {
+    const Eigen::Vector3d o(pos(rng), pos(rng), pos(rng));
+    Eigen::Vector3d u(dir(rng), dir(rng), dir(rng));
+    if (trial % 10 == 0) u[trial % 3] = 0;  // parallel to a voxel face
+    if (trial % 50 == 0) u = Eigen::Vector3d::Unit(trial % 3) * (trial % 100 ? 1 : -1);
+    if (!(u.norm() > 1e-6)) continue;
+    u.normalize();
+    const double s0 = len(rng), s1 = s0 + len(rng);
+    std::vector<openvdb::Coord> expected;
+    detail::Traverse(o, u, s0, s1, vs, [&](const openvdb::Coord& c) {
+      expected.push_back(c);
+      return true;
+    });
+    // Some stop half way (f returns false on the voxel it stops at).
+    const size_t stop_after = trial % 7 == 0 ? expected.size() / 2 : expected.size();
+    std::vector<openvdb::Coord> got, entered;
+    bool offsets_ok = true;
+    detail::TraverseVoxels(
+        o, u, s0, s1, vs, [&](openvdb::Coord c) { entered.push_back(c); },
+        [&](const openvdb::Coord& c, openvdb::Index offset) {
+          offsets_ok = offsets_ok && offset == Leaf::coordToOffset(c);
+          got.push_back(c);
+          return got.size() < stop_after;
+        });
+    expected.resize(std::min(expected.size(), std::max<size_t>(stop_after, 1)));
+    ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
+    EXPECT_TRUE(std::equal(got.begin(), got.end(), expected.begin())) << "trial " << trial;
+    EXPECT_TRUE(offsets_ok) << "trial " << trial;
+    // Entered: the first voxel, then each voxel whose leaf differs from the one before.
+    std::vector<openvdb::Coord> leaf_changes;
+    for (size_t i = 0; i < got.size(); ++i) {
+      if (i == 0 || (got[i] & ~7) != (got[i - 1] & ~7)) leaf_changes.push_back(got[i]);
+    }
+    ASSERT_EQ(entered.size(), leaf_changes.size()) << "trial " << trial;
+    EXPECT_TRUE(std::equal(entered.begin(), entered.end(), leaf_changes.begin()))
+        << "trial " << trial;
+  }
 }
 
 }  // namespace

@@ -15,14 +15,14 @@
 /// stays bounded and distant surfaces are not eroded by grazing rays. Voxels of low weight are
 /// filtered by the products.
 ///
-/// Integration strategy: the leaves the truncation bands of a batch need are found in
-/// parallel and created serially (the only topology change); the rays are bucketed by
-/// the tile (a column of leaves wider than a band reaches) of their hit point, and tiles
-/// of one of 9 colours (tile x mod 3, tile y mod 3) are integrated in parallel, each by
-/// one task marching its rays voxel by voxel (Amanatides & Woo DDA) straight into the
-/// leaves. Tiles of a colour are 3 apart, so no two tasks write one leaf, no locks or
-/// sample buffers are needed, and the order of updates, hence the result, is the same
-/// for any number of threads.
+/// Integration strategy: the leaves the truncation bands of a batch need are found and
+/// built in parallel, and put in the trees serially (the only topology change); the rays
+/// are bucketed by the tile (a column of leaves wider than a band reaches) of their hit
+/// point, and tiles of one of 9 colours (tile x mod 3, tile y mod 3) are integrated in
+/// parallel, each by one task marching its rays voxel by voxel (Amanatides & Woo DDA)
+/// straight into the leaves. Tiles of a colour are 3 apart, so no two tasks write one leaf, no
+/// locks or sample buffers are needed, and the order of updates, hence the result, is the same for
+/// any number of threads.
 #pragma once
 
 #include <openvdb/openvdb.h>
