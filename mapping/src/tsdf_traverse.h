@@ -60,6 +60,34 @@ class RecentKeys {
   std::array<uint64_t, size_t{1} << kBits> slots_;
 };
 
+/// The start of a traversal (below) at s0: the first cell, the step along each axis, the
+/// ray parameter of the next cell boundary along each axis and that between two of them.
+struct DdaStart {
+  openvdb::Coord ijk;
+  int step[3];
+  double t_max[3], t_delta[3];
+  DdaStart(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double vs, double shift) {
+    const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(shift);
+    ijk = openvdb::Coord(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
+                         static_cast<int>(std::floor(q0.z())));
+    for (int a = 0; a < 3; ++a) {
+      if (u[a] > 0) {
+        step[a] = 1;
+        t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
+        t_delta[a] = vs / u[a];
+      } else if (u[a] < 0) {
+        step[a] = -1;
+        t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
+        t_delta[a] = -vs / u[a];
+      } else {
+        step[a] = 0;
+        t_max[a] = INFINITY;
+        t_delta[a] = INFINITY;
+      }
+    }
+  }
+};
+
 /// Amanatides & Woo (1987) traversal of the segment [s0, s1] of the ray o + s u (metres)
 /// through cells of size `vs`, cell i spanning [i - shift, i + 1 - shift) in units of vs;
 /// calls f(ijk) per cell and stops early if f returns false. Voxels: shift 0.5 (OpenVDB
@@ -67,34 +95,16 @@ class RecentKeys {
 template <class F>
 void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1, double vs,
               F&& f, double shift = 0.5) {
-  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(shift);
-  openvdb::Coord ijk(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
-                     static_cast<int>(std::floor(q0.z())));
-  int step[3];
-  double t_max[3], t_delta[3];
-  for (int a = 0; a < 3; ++a) {
-    if (u[a] > 0) {
-      step[a] = 1;
-      t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
-      t_delta[a] = vs / u[a];
-    } else if (u[a] < 0) {
-      step[a] = -1;
-      t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
-      t_delta[a] = -vs / u[a];
-    } else {
-      step[a] = 0;
-      t_max[a] = INFINITY;
-      t_delta[a] = INFINITY;
-    }
-  }
+  DdaStart d(o, u, s0, vs, shift);
   double t = s0;
   while (t <= s1) {
-    if (!f(ijk)) return;
+    if (!f(d.ijk)) return;
+    const double* t_max = d.t_max;
     const int a =
         t_max[0] < t_max[1] ? (t_max[0] < t_max[2] ? 0 : 2) : (t_max[1] < t_max[2] ? 1 : 2);
     t = t_max[a];
-    t_max[a] += t_delta[a];
-    ijk[a] += step[a];
+    d.t_max[a] += d.t_delta[a];
+    d.ijk[a] += d.step[a];
   }
 }
 
@@ -105,40 +115,20 @@ void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, dou
 template <class Enter, class F>
 void TraverseVoxels(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1,
                     double vs, Enter&& enter, F&& f) {
-  const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(0.5);
-  openvdb::Coord ijk(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
-                     static_cast<int>(std::floor(q0.z())));
-  int step[3], d_offset[3], entry[3];
-  double t_max[3], t_delta[3];
-  constexpr int kDim = int(Leaf::DIM), kMask = kDim - 1;
-  constexpr int kStride[3] = {kDim * kDim, kDim, 1};
-  for (int a = 0; a < 3; ++a) {
-    if (u[a] > 0) {
-      step[a] = 1;
-      t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
-      t_delta[a] = vs / u[a];
-    } else if (u[a] < 0) {
-      step[a] = -1;
-      t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
-      t_delta[a] = -vs / u[a];
-    } else {
-      step[a] = 0;
-      t_max[a] = INFINITY;
-      t_delta[a] = INFINITY;
-    }
-    d_offset[a] = step[a] * kStride[a];
-    // The local coordinate a step along a lands on when it leaves the leaf.
-    entry[a] = step[a] > 0 ? 0 : kMask;
-  }
   if (!(s0 <= s1)) return;
+  const DdaStart d(o, u, s0, vs, 0.5);
   // The state in scalars, and the axis picked without branches (it is as good as random
   // from step to step): the same choice, and so the same cells, as Traverse's.
+  constexpr int kDim = int(Leaf::DIM), kMask = kDim - 1;
+  const openvdb::Coord ijk = d.ijk;
   int x = ijk.x(), y = ijk.y(), z = ijk.z();
-  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
-  const double dx = t_delta[0], dy = t_delta[1], dz = t_delta[2];
-  const int sx = step[0], sy = step[1], sz = step[2];
-  const int ox = d_offset[0], oy = d_offset[1], oz = d_offset[2];
-  const int ex = entry[0], ey = entry[1], ez = entry[2];
+  double tx = d.t_max[0], ty = d.t_max[1], tz = d.t_max[2];
+  const double dx = d.t_delta[0], dy = d.t_delta[1], dz = d.t_delta[2];
+  const int sx = d.step[0], sy = d.step[1], sz = d.step[2];
+  // A step's change of the offset in the leaf, and the local coordinate a step lands on
+  // when it leaves the leaf.
+  const int ox = sx * kDim * kDim, oy = sy * kDim, oz = sz;
+  const int ex = sx > 0 ? 0 : kMask, ey = sy > 0 ? 0 : kMask, ez = sz > 0 ? 0 : kMask;
   enter(ijk);
   openvdb::Index offset = Leaf::coordToOffset(ijk);
   while (true) {
