@@ -58,14 +58,25 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   const double vs = config_.voxel_m, trunc = config_.truncation_m, band = config_.carve_band_m;
   IntegrationStats stats;
 
-  // Rays of the batch in scan order, each with its segment and the tile of its hit.
+  // Rays of the batch in scan order, each with its scan (for the origin), direction,
+  // range and the tile of its hit; 56 bytes, as the march reads them in tile order.
   // Tiles are columns of kTile x kTile leaves, wider than any ray's band (and beam
   // footprint) reaches, so a ray writes only into its own tile and the 8 around it.
   struct Ray {
-    Eigen::Vector3d o, u;
-    double range, s_carve, s_surface, s_end;
+    Eigen::Vector3d u;
+    double range;
     float w, half_width;  // half_width > 0: beam model
     int tx, ty;
+    uint32_t scan;
+  };
+  // The segments along a ray: the carve band from s_carve, the truncation band from
+  // s_surface to s_end.
+  struct Segment {
+    double s_carve, s_surface, s_end;
+  };
+  const auto segment = [&](const Ray& ray) {
+    return Segment{std::max(0.0, ray.range - trunc - band), std::max(0.0, ray.range - trunc),
+                   ray.range + trunc};
   };
   double max_radius = 0;
   for (const ScanView& scan : scans) {
@@ -84,6 +95,17 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   std::vector<size_t> first_ray(scans.size() + 1, 0);
   for (size_t i = 0; i < scans.size(); ++i) {
     first_ray[i + 1] = first_ray[i] + (scans[i].points_map ? scans[i].points_map->size() : 0);
+  }
+  // Rays are indexed in 32 bits: a batch of more (over 200 GB of rays) goes in halves.
+  if (first_ray.back() > std::numeric_limits<uint32_t>::max() && scans.size() > 1) {
+    const auto mid = scans.begin() + static_cast<std::ptrdiff_t>(scans.size() / 2);
+    for (const auto& half :
+         {std::vector<ScanView>(scans.begin(), mid), std::vector<ScanView>(mid, scans.end())}) {
+      const IntegrationStats s = IntegrateRays(half);
+      stats.rays += s.rays, stats.surface_updates += s.surface_updates;
+      stats.carved += s.carved, stats.removed += s.removed;
+    }
+    return stats;
   }
   std::vector<Ray> rays(first_ray.back());
   const auto tile = [&](double x) {
@@ -126,7 +148,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
   tbb::enumerable_thread_specific<RecentKeys> needed_recent;
   std::atomic<size_t> valid_rays{0};
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 8), [&](const auto& range) {
+  // One scan at a time (a ping's few hundred rays, or a beam's sub-rays: work enough),
+  // so that a call with a few scans still uses every thread.
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, scans.size(), 1), [&](const auto& range) {
     size_t valid = 0;
     auto& needed_out = needed.local();
     auto& recent = needed_recent.local();
@@ -152,20 +176,14 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           ray.tx = kNoTile;
           continue;
         }
-        ray = {scan.origin_map,
-               (p - scan.origin_map) / r,
-               r,
-               std::max(0.0, r - trunc - band),
-               std::max(0.0, r - trunc),
-               r + trunc,
-               scan.weight,
-               half_width,
-               tile(p.x()),
-               tile(p.y())};
+        ray = {(p - scan.origin_map) / r, r, scan.weight, half_width, tile(p.x()), tile(p.y()),
+               static_cast<uint32_t>(i)};
         ++valid;
-        Traverse(ray.o, ray.u, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+        const Segment seg = segment(ray);
+        const Eigen::Vector3d& o = scan.origin_map;
+        Traverse(o, ray.u, seg.s_surface, seg.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
-          Traverse(ray.o, d, ray.s_surface, ray.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
+          Traverse(o, d, seg.s_surface, seg.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
         });
       }
     }
@@ -225,9 +243,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   group.run(make_order);
 
   // 2. Which of the leaves the bands need are missing is asked in parallel (lookups only:
-  //    the tree does not change until all are answered); most exist already. The keys
-  //    need no sort here (a duplicate is only looked up again), and the sdf and weight
-  //    trees always have the same leaves.
+  //    the tree does not change until all are answered); most exist already. A duplicate
+  //    key is only looked up again; the sdf and weight trees always have the same leaves.
   std::vector<uint64_t> missing;
   {
     tbb::enumerable_thread_specific<std::vector<uint64_t>> found;
@@ -247,7 +264,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   }
   // The missing leaves are built in parallel (allocating and filling them was most of
   // the serial time), each with the value and state of the tile it replaces, as
-  // touchLeaf would; only putting them in the trees is serial (below).
+  // touchLeaf would; only putting them in the trees is serial (below). addLeaf replaces a
+  // leaf of the same origin, so the keys are made unique first, and none of them has a
+  // leaf in either tree (the weight tree has the sdf tree's leaves).
   tbb::parallel_sort(missing.begin(), missing.end());
   missing.erase(std::unique(missing.begin(), missing.end()), missing.end());
   std::vector<std::unique_ptr<Leaf>> new_leaves(missing.size());
@@ -268,9 +287,12 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   const auto make_leaves = [&] {
     auto sdf_acc = sdf_->getAccessor();
     auto w_acc = weight_->getAccessor();
+    // Released only once a tree owns it (addLeaf can throw making a branch).
     for (size_t i = 0; i < missing.size(); ++i) {
-      sdf_acc.addLeaf(new_leaves[i].release());
-      w_acc.addLeaf(new_wleaves[i].release());
+      sdf_acc.addLeaf(new_leaves[i].get());
+      new_leaves[i].release();
+      w_acc.addLeaf(new_wleaves[i].get());
+      new_wleaves[i].release();
     }
   };
 
@@ -304,13 +326,15 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
         const Ray& ray = rays[order[k]];
+        const Eigen::Vector3d& o = scans[ray.scan].origin_map;
+        const Segment seg = segment(ray);
         uint64_t last = ~0ull;
         // The carve band only matters where it crosses mapped leaves: look at leaf
         // resolution first and march voxels only if there are some.
         bool mapped = false;
-        if (ray.s_surface > ray.s_carve) {
+        if (seg.s_surface > seg.s_carve) {
           Traverse(
-              ray.o, ray.u, ray.s_carve, ray.s_surface, vs * Leaf::DIM,
+              o, ray.u, seg.s_carve, seg.s_surface, vs * Leaf::DIM,
               [&](const openvdb::Coord& leaf) {
                 mapped = sdf_acc.probeConstLeaf(LeafCoordToOrigin(leaf)) != nullptr;
                 return !mapped;
@@ -319,10 +343,10 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
         }
         const auto march = [&](const Eigen::Vector3d& u, double s0, float w, bool measured) {
           // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
-          const double c0 = ray.range + ray.o.dot(u);
+          const double c0 = ray.range + o.dot(u);
           const Eigen::Vector3d uv = vs * u;
-          // The leaves of the voxel: looked up once per leaf the ray enters (a ray spends
-          // several voxels in each).
+          // The leaves of the voxel: set each time the ray enters a leaf (a ray spends
+          // several voxels in each), from the thread's leaf cache.
           Leaf* leaf = nullptr;
           WeightLeaf* wleaf = nullptr;
           float* dv = nullptr;  // their values, written in place
@@ -342,8 +366,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
               e.wv = e.w ? e.w->buffer().data() : nullptr;
               // Waiting for the leaf buffers' cache lines is most of the march's time: on
-              // a thread's first visit of a leaf, ask for all of them at once (a band
-              // covers most of the leaf, and the rays after this one will need the rest).
+              // a miss of the thread's leaf cache (mostly its first visit of a leaf), ask
+              // for all of them at once (a band covers most of the leaf, and the rays
+              // after this one will need the rest).
               if (e.dv && e.wv) {
                 for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
                   __builtin_prefetch(e.dv + i, 1);
@@ -355,68 +380,64 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             }
             leaf = e.sdf, wleaf = e.w, dv = e.dv, wv = e.wv;
           };
-          TraverseVoxels(
-              ray.o, u, s0, ray.s_end, vs, enter,
-              [&](const openvdb::Coord& ijk, openvdb::Index off) {
-                const double sdf = c0 - (ijk.x() * uv.x() + ijk.y() * uv.y() + ijk.z() * uv.z());
-                if (sdf < -trunc) return false;
-                if (!leaf) return true;  // carve band over unmapped space
-
-                const bool on = leaf->isValueOn(off);
-                // Loaded and selected without branches: whether a voxel is on is as good as
-                // random along a ray, and a mispredicted branch costs more than the work.
-                const float D = dv[off], W_stored = float(wv[off]) * w_step;
-                const float W = on ? W_stored : 0.0f;
-                if (sdf <= trunc) {
-                  // Held solid, measured well in front of the surface: erode, then average.
-                  const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
-                  const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
-                  n_carved += erode;
-                  // Weighted running average, weight capped (Curless & Levoy 1996).
-                  const float d = static_cast<float>(sdf), w_new = W_old + w;
-                  const float avg = (W_old * D + w * d) / w_new;
-                  // The code of the new weight: to the nearest step, capped at w_max's code,
-                  // and at least one (an observed voxel has a weight). The average above
-                  // used the old code's weight.
-                  const uint16_t code = static_cast<uint16_t>(
-                      std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
-                  dv[off] = W_old > 0 ? avg : d;
-                  wv[off] = code;
-                  leaf->setActiveState(off, true);
-                  wleaf->setActiveState(off, true);
-                  ++n_surface;
-                } else if (on && W > 0 && D <= 0) {
-                  // Free space through a voxel held solid: erode it.
-                  const float w_left = W * keep - erosion * w;
-                  // Rounded to the step: one that rounds to nothing is gone.
-                  const uint16_t code =
-                      w_left > 0
-                          ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
-                          : uint16_t{0};
-                  ++n_carved;
-                  if (code == 0) {
-                    dv[off] = ftrunc, wv[off] = 0;
-                    leaf->setActiveState(off, false);
-                    wleaf->setActiveState(off, false);
-                    ++n_removed;
-                  } else {
-                    wv[off] = code;
-                    wleaf->setActiveState(off, true);
-                  }
-                } else {
-                  return true;
-                }
-                if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
-                if (!wrote) first_written = ijk, wrote = true;
-                last_written = ijk;
-                return true;
-              });
+          const auto update = [&](const openvdb::Coord& ijk, openvdb::Index off, double sdf) {
+            if (sdf < -trunc) return false;
+            if (!leaf) return true;  // carve band over unmapped space
+            const bool on = leaf->isValueOn(off);
+            // Most voxels of a band are on, so the select below predicts well as a branch
+            // (selecting by arithmetic measured slower).
+            const float D = dv[off], W_stored = float(wv[off]) * w_step;
+            const float W = on ? W_stored : 0.0f;
+            if (sdf <= trunc) {
+              // Held solid, measured well in front of the surface: erode, then average.
+              const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
+              const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
+              n_carved += erode;
+              // Weighted running average, weight capped (Curless & Levoy 1996).
+              const float d = static_cast<float>(sdf), w_new = W_old + w;
+              const float avg = (W_old * D + w * d) / w_new;
+              // The code of the new weight: to the nearest step, capped at w_max's code,
+              // and at least one (an observed voxel has a weight). The average above used
+              // the old code's weight.
+              const uint16_t code = static_cast<uint16_t>(
+                  std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
+              dv[off] = W_old > 0 ? avg : d;
+              wv[off] = code;
+              leaf->setActiveState(off, true);
+              wleaf->setActiveState(off, true);
+              ++n_surface;
+            } else if (on && W > 0 && D <= 0) {
+              // Free space through a voxel held solid: erode it.
+              const float w_left = W * keep - erosion * w;
+              // Rounded to the step: one that rounds to nothing is gone.
+              const uint16_t code =
+                  w_left > 0 ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
+                             : uint16_t{0};
+              ++n_carved;
+              if (code == 0) {
+                dv[off] = ftrunc, wv[off] = 0;
+                leaf->setActiveState(off, false);
+                wleaf->setActiveState(off, false);
+                ++n_removed;
+              } else {
+                wv[off] = code;
+                wleaf->setActiveState(off, true);
+              }
+            } else {
+              return true;
+            }
+            if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
+            if (!wrote) first_written = ijk, wrote = true;
+            last_written = ijk;
+            return true;
+          };
+          TraverseVoxels(o, u, s0, seg.s_end, vs, c0, uv, enter, update);
           if (wrote) bbox.expand(first_written), bbox.expand(last_written);
         };
-        march(ray.u, mapped ? ray.s_carve : ray.s_surface, ray.w, true);
+        march(ray.u, mapped ? seg.s_carve : seg.s_surface, ray.w, true);
         ++n_rays;
         for_each_subray(ray, [&](const Eigen::Vector3d& d, float w) {
-          march(d, ray.s_surface, w, false);
+          march(d, seg.s_surface, w, false);
           ++n_rays;
         });
       }

@@ -1,6 +1,7 @@
 /// @file tsdf_traverse.h
-/// @brief Internal to tsdf_volume.cpp and tsdf_integrate.cpp: leaf keys (a leaf origin as one
-/// sortable integer), a cache of recently seen keys, and the voxel traversal of a ray segment.
+/// @brief Internal to tsdf_volume.cpp and tsdf_integrate.cpp (and their test): leaf keys (a leaf
+/// origin as one sortable integer), a cache of recently seen keys, and the voxel traversal of a ray
+/// segment.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -109,12 +110,13 @@ void Traverse(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, dou
 }
 
 /// Traverse at voxel resolution (shift 0.5) that also follows the voxel's place in its
-/// leaf: enter(ijk) when the ray enters a leaf (the first included), then f(ijk, offset)
-/// for each voxel, offset being Leaf::coordToOffset(ijk), kept by stepping rather than
+/// leaf and a linear function of it: enter(ijk) when the ray enters a leaf (the first
+/// included), then f(ijk, offset, v) for each voxel, offset being
+/// Leaf::coordToOffset(ijk) and v = c - g . ijk, both kept by stepping rather than
 /// recomputed; stops early if f returns false. Visits the cells Traverse visits, in order.
 template <class Enter, class F>
 void TraverseVoxels(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1,
-                    double vs, Enter&& enter, F&& f) {
+                    double vs, double c, const Eigen::Vector3d& g, Enter&& enter, F&& f) {
   if (!(s0 <= s1)) return;
   const DdaStart d(o, u, s0, vs, 0.5);
   // The state in scalars, and the axis picked without branches (it is as good as random
@@ -129,10 +131,13 @@ void TraverseVoxels(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s
   // when it leaves the leaf.
   const int ox = sx * kDim * kDim, oy = sy * kDim, oz = sz;
   const int ex = sx > 0 ? 0 : kMask, ey = sy > 0 ? 0 : kMask, ez = sz > 0 ? 0 : kMask;
+  // A step's change of v (exact products: the steps are +-1 or 0).
+  const double vx = sx * g.x(), vy = sy * g.y(), vz = sz * g.z();
+  double v = c - (x * g.x() + y * g.y() + z * g.z());
   enter(ijk);
   openvdb::Index offset = Leaf::coordToOffset(ijk);
   while (true) {
-    if (!f(openvdb::Coord(x, y, z), offset)) return;
+    if (!f(openvdb::Coord(x, y, z), offset, v)) return;
     const bool c01 = tx < ty, c02 = tx < tz, c12 = ty < tz;
     const bool ax = c01 & c02, ay = !c01 & c12, az = !(ax | ay);
     const double t = ax ? tx : (ay ? ty : tz);
@@ -143,6 +148,7 @@ void TraverseVoxels(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s
     x += ax ? sx : 0;
     y += ay ? sy : 0;
     z += az ? sz : 0;
+    v -= ax ? vx : (ay ? vy : vz);
     const bool crossed = ax ? (x & kMask) == ex : (ay ? (y & kMask) == ey : (z & kMask) == ez);
     if (crossed) {
       const openvdb::Coord c(x, y, z);

@@ -242,50 +242,73 @@ TEST(Tsdf, SameResultForAnyThreadCountAndChangesAreTracked) {
 }
 
 /// The march's leaf-aware traversal against the plain DDA: the same voxels in the same
-/// order, each with its offset in its leaf, a leaf entered exactly where the leaf changes,
-/// and an early stop honoured. Random rays, axis-parallel ones and negative coordinates
-/// included, segments long enough to cross many leaves.
+/// order, each with its offset in its leaf and the value of a linear function, a leaf
+/// entered (before its first voxel) exactly where the leaf changes, the segment's end and
+/// an early stop honoured. Random rays, axis-parallel ones, rays through voxel corners
+/// (ties between axes), empty-length segments and negative coordinates.
 TEST(Tsdf, LeafLocalTraversalVisitsTheVoxelsOfTheDda) {
   using detail::Leaf;
+  struct Case {
+    Eigen::Vector3d o, u;
+    double s0, s1;
+  };
+  std::vector<Case> cases;
+  // Voxel boundaries are at (i + 0.5) vs: these rays start on a corner and cross corners.
+  const double vs = 0.1;
+  const Eigen::Vector3d corner(0.05, -0.35, 0.75);
+  for (const Eigen::Vector3d& u :
+       {Eigen::Vector3d(1, 1, 1), Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 0),
+        Eigen::Vector3d(1, -1, 0), Eigen::Vector3d(0, 0, -1)}) {
+    cases.push_back({corner, u.normalized(), 0.0, 3.0});
+    cases.push_back({corner, u.normalized(), 1.0, 1.0});  // one point: one voxel
+  }
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> pos(-20.0, 20.0), dir(-1.0, 1.0), len(0.0, 6.0);
-  const double vs = 0.1;
   for (int trial = 0; trial < 2000; ++trial) {
     const Eigen::Vector3d o(pos(rng), pos(rng), pos(rng));
     Eigen::Vector3d u(dir(rng), dir(rng), dir(rng));
     if (trial % 10 == 0) u[trial % 3] = 0;  // parallel to a voxel face
     if (trial % 50 == 0) u = Eigen::Vector3d::Unit(trial % 3) * (trial % 100 ? 1 : -1);
     if (!(u.norm() > 1e-6)) continue;
-    u.normalize();
-    const double s0 = len(rng), s1 = s0 + len(rng);
-    std::vector<openvdb::Coord> expected;
-    detail::Traverse(o, u, s0, s1, vs, [&](const openvdb::Coord& c) {
-      expected.push_back(c);
+    const double s0 = len(rng);
+    cases.push_back({o, u.normalized(), s0, trial % 13 == 0 ? s0 : s0 + len(rng)});
+  }
+  for (size_t k = 0; k < cases.size(); ++k) {
+    const Case& r = cases[k];
+    std::vector<openvdb::Coord> cells;
+    detail::Traverse(r.o, r.u, r.s0, r.s1, vs, [&](const openvdb::Coord& c) {
+      cells.push_back(c);
       return true;
     });
-    // Some stop half way (f returns false on the voxel it stops at).
-    const size_t stop_after = trial % 7 == 0 ? expected.size() / 2 : expected.size();
-    std::vector<openvdb::Coord> got, entered;
-    bool offsets_ok = true;
-    detail::TraverseVoxels(
-        o, u, s0, s1, vs, [&](openvdb::Coord c) { entered.push_back(c); },
-        [&](const openvdb::Coord& c, openvdb::Index offset) {
-          offsets_ok = offsets_ok && offset == Leaf::coordToOffset(c);
-          got.push_back(c);
-          return got.size() < stop_after;
-        });
-    expected.resize(std::min(expected.size(), std::max<size_t>(stop_after, 1)));
-    ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
-    EXPECT_TRUE(std::equal(got.begin(), got.end(), expected.begin())) << "trial " << trial;
-    EXPECT_TRUE(offsets_ok) << "trial " << trial;
-    // Entered: the first voxel, then each voxel whose leaf differs from the one before.
-    std::vector<openvdb::Coord> leaf_changes;
-    for (size_t i = 0; i < got.size(); ++i) {
-      if (i == 0 || (got[i] & ~7) != (got[i - 1] & ~7)) leaf_changes.push_back(got[i]);
+    ASSERT_FALSE(cells.empty()) << "case " << k;
+    // Some stop half way (f returns false on the voxel it stops at); the others run to
+    // the segment's end.
+    const bool stop = k % 7 == 3;
+    const size_t n = stop ? std::max<size_t>(cells.size() / 2, 1) : cells.size();
+    // Events: 'E' enter a leaf at a voxel, 'F' visit a voxel.
+    using Event = std::pair<char, openvdb::Coord>;
+    std::vector<Event> expected, got;
+    for (size_t i = 0; i < n; ++i) {
+      if (i == 0 || (cells[i] & ~7) != (cells[i - 1] & ~7)) expected.emplace_back('E', cells[i]);
+      expected.emplace_back('F', cells[i]);
     }
-    ASSERT_EQ(entered.size(), leaf_changes.size()) << "trial " << trial;
-    EXPECT_TRUE(std::equal(entered.begin(), entered.end(), leaf_changes.begin()))
-        << "trial " << trial;
+    bool offsets_ok = true;
+    double worst_v = 0;  // the stepped linear function against its direct value
+    const double c = pos(rng) * 100;
+    const Eigen::Vector3d g = vs * r.u;
+    size_t visits = 0;
+    detail::TraverseVoxels(
+        r.o, r.u, r.s0, r.s1, vs, c, g, [&](openvdb::Coord v) { got.emplace_back('E', v); },
+        [&](const openvdb::Coord& v, openvdb::Index offset, double value) {
+          offsets_ok = offsets_ok && offset == Leaf::coordToOffset(v);
+          worst_v = std::max(
+              worst_v, std::abs(value - (c - (v.x() * g.x() + v.y() * g.y() + v.z() * g.z()))));
+          got.emplace_back('F', v);
+          return !stop || ++visits < n;
+        });
+    EXPECT_EQ(got, expected) << "case " << k;
+    EXPECT_TRUE(offsets_ok) << "case " << k;
+    EXPECT_LT(worst_v, 1e-9) << "case " << k;
   }
 }
 
