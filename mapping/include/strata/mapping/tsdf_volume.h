@@ -10,10 +10,10 @@
 /// Change over time (the mine is dug): a ray that passes through voxels the map holds as
 /// solid (D <= 0) in a band ahead of its own surface is free-space evidence against
 /// them: their weight is eroded by carve_erosion * w per ray, and they drop out when it
-/// reaches zero (under half a step) (inside the truncation band as well, past carve_inside_m). The
-/// band is carve_band_m (a few truncation widths), not the whole water column, so that the cost
-/// stays bounded and distant surfaces are not eroded by grazing rays. Voxels of low weight are
-/// filtered by the products.
+/// falls under half a weight step (inside the truncation band as well, past
+/// carve_inside_m). The band is carve_band_m (a few truncation widths), not the whole
+/// water column, so that the cost stays bounded and distant surfaces are not eroded by
+/// grazing rays. Voxels of low weight are filtered by the products.
 ///
 /// Integration strategy: the leaves the truncation bands of a batch need are found and
 /// built in parallel, and put in the trees serially (the only topology change); the rays
