@@ -11,8 +11,8 @@
 // and whichever integrator ran first paid it (earlier sessions' baseline did).
 // Usage: tsdf_bench [SCENARIO]   (default bejanca; simulated into a temporary directory)
 //   TSDF_BENCH_NO_BEAM=1: skip the beam model (the slow one)
-//   TSDF_BENCH_REPEAT=N: run the ray model N times (each run prints its own line), to see
-//   this VM's variation against the one peer run
+//   TSDF_BENCH_REPEAT=N: run the peer and the ray models in turn N times (each run prints
+//   its line), then the median ratio and that of the fastest runs
 #include <unistd.h>
 
 #include <algorithm>
@@ -22,6 +22,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <vector>
 
 #include <openvdb/math/DDA.h>
 #include <openvdb/math/Ray.h>
@@ -176,29 +177,37 @@ int main(int argc, char** argv) {
               "active voxels", "bytes/voxel");
 
   openvdb::initialize();
-  double t_peer = 0;
-  for (const bool stepped : {false, true}) {
+  // One run of a baseline; prints its line and returns its time.
+  const auto run_baseline = [&](bool stepped) {
     auto sdf = openvdb::FloatGrid::create(0.5f);
     sdf->setTransform(openvdb::math::Transform::createLinearTransform(0.10));
     auto w = openvdb::FloatGrid::create(0.0f);
     w->setTransform(openvdb::math::Transform::createLinearTransform(0.10));
-    t0 = std::chrono::steady_clock::now();
+    const auto start = std::chrono::steady_clock::now();
     if (stepped) {
       BaselineIntegrate(*sdf, *w, scans, 0.10, 0.50, 64.0f);
     } else {
       VdbFusionIntegrate(*sdf, *w, scans, 0.50f, 64.0f);
     }
-    const double t = Seconds(t0);
-    if (!stepped) t_peer = t;
+    const double t = Seconds(start);
     const auto n = sdf->activeVoxelCount();
     std::printf("%-34s %10.2f %12.0f %14llu %12.1f\n",
                 stepped ? "stepped band march (1 thread)" : "vdbfusion loop (DDA, 1 thread)", t,
                 points / t, static_cast<unsigned long long>(n),
                 double(sdf->memUsage() + w->memUsage()) / n);
-  }
+    return t;
+  };
+  run_baseline(true);
+  // The peer and the ray models take turns, so that both see the same moments of this
+  // VM, whose speed drifts by up to 30 % between runs; each ratio is to the peer run just
+  // before it, and the summary takes each side's fastest run.
   const char* repeat_env = std::getenv("TSDF_BENCH_REPEAT");
   const int repeat = repeat_env ? std::clamp(std::atoi(repeat_env), 1, 100) : 1;
+  double best_peer = INFINITY, best_rays = INFINITY;
+  std::vector<double> ratios;
   for (int rep = 0; rep < repeat; ++rep) {
+    const double t_peer = run_baseline(false);
+    best_peer = std::min(best_peer, t_peer);
     for (double band : {0.0, 3.0}) {
       mapping::TsdfConfig config;
       config.carve_band_m = band;
@@ -212,6 +221,7 @@ int main(int argc, char** argv) {
         volume.IntegrateRays(views);
       }
       const double t = Seconds(t0);
+      if (band == 0.0) best_rays = std::min(best_rays, t), ratios.push_back(t_peer / t);
       const auto n = volume.ActiveVoxels();
       char name[64];
       std::snprintf(name, sizeof name, "strata rays, carve band %.1f m", band);
@@ -219,6 +229,12 @@ int main(int argc, char** argv) {
                   static_cast<unsigned long long>(n), double(volume.MemoryBytes()) / n, t_peer / t);
     }
   }
+  std::sort(ratios.begin(), ratios.end());
+  std::printf(
+      "ray model (no carving) against vdbfusion over %d turns: median %.2fx (%.2f-%.2fx), "
+      "fastest runs %.2f s and %.2f s: %.2fx\n",
+      repeat, ratios[ratios.size() / 2], ratios.front(), ratios.back(), best_rays, best_peer,
+      best_peer / best_rays);
   if (!std::getenv("TSDF_BENCH_NO_BEAM")) {
     // Beam model (cone of the ping's beam width), carve band on.
     mapping::TsdfVolume volume;
