@@ -35,13 +35,14 @@ void RunIngest(const ingest::IngestOptions& o) {
     const auto& g = s.registration;
     std::printf(
         "registration: %llu windows, %llu aligned, %llu refused (%llu too few soundings "
-        "on the map, %llu beyond the covariance, %llu no finite solution); largest "
-        "correction %.3f m\n",
+        "on the map, %llu beyond the covariance, %llu no finite solution); %llu "
+        "restarts; largest correction %.3f m\n",
         static_cast<unsigned long long>(g.windows), static_cast<unsigned long long>(g.accepted),
         static_cast<unsigned long long>(g.refused_few_points + g.refused_gate + g.refused_solve),
         static_cast<unsigned long long>(g.refused_few_points),
         static_cast<unsigned long long>(g.refused_gate),
-        static_cast<unsigned long long>(g.refused_solve), g.max_correction_pos_m);
+        static_cast<unsigned long long>(g.refused_solve),
+        static_cast<unsigned long long>(g.restarts), g.max_correction_pos_m);
     if (g.bad_covariance > 0)
       std::printf(
           "warning: %llu windows had a localization covariance that is not one (NaN or "
@@ -167,17 +168,31 @@ void RegisterStoreCommands(CLI::App& app) {
   ingest->add_flag("--skip-corrupt", o->skip_corrupt, "resync past corrupt records");
   auto* reg_flag =
       ingest->add_flag("--register", o->register_to_map,
-                       "align each window of pings to the store's map before integrating it, and "
-                       "correct the poses after it (gated by the localization's covariance)");
+                       "align each window of pings to the store's map (gated by the "
+                       "localization's covariance), smooth the windows' corrections and "
+                       "integrate at the corrected poses");
   ingest
       ->add_option("--registered-poses", o->registered_poses_path,
                    "with --register: write the scans' corrected poses here (TUM)")
+      ->needs(reg_flag);
+  ingest
+      ->add_flag("--register-causal", o->register_causal,
+                 "with --register: each window's correction as it is found, in one pass (as a "
+                 "live system must), instead of smoothing all windows' corrections before "
+                 "integrating")
       ->needs(reg_flag);
   ingest
       ->add_option("--register-window", o->registration.window_pings,
                    "with --register: pings aligned together")
       ->needs(reg_flag)
       ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
+  ingest
+      ->add_option("--register-min-weight", o->registration.min_weight,
+                   "with --register: align only to voxels of at least this weight (one "
+                   "observation at the default sensor weight is 1)")
+      ->needs(reg_flag)
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   ingest
       ->add_option("--register-sigma", o->registration.point_sigma_m,

@@ -82,7 +82,8 @@ std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t,
                          {"q_pos_m", o.registration.q_pos_m},
                          {"q_rot_rad", o.registration.q_rot_rad},
                          {"default_sigma_pos_m", o.default_sigma_pos_m},
-                         {"default_sigma_rot_rad", o.default_sigma_rot_rad}};
+                         {"default_sigma_rot_rad", o.default_sigma_rot_rad},
+                         {"smoothed", !o.register_causal}};
   // Only when set, so that the parameters of a survey ingested without it stay as before.
   if (!o.prep.boresight_rad.isZero())
     j["scan_prep"]["boresight_deg"] = {o.prep.boresight_rad.x() * 180 / M_PI,
@@ -117,6 +118,66 @@ uint64_t ScanKey(const proto::LogRecord& r) {
 
 double Now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+/// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
+/// scans, selected as the ingest pass selects them, aligned window by window by
+/// `registrar` to `map` and integrated into it (ray model) after; then the windows'
+/// corrections smoothed. `map` is the store's map before this log (a scratch copy).
+Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
+                                    const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
+                                    MapRegistrar& registrar,
+                                    const std::function<void(double)>& progress) {
+  ScanPreparer prep(header, o.prep);
+  auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!reader) return reader.error();
+  const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
+  // Aligned windows join the map in batches of batch_pings, as in a causal ingest (whose
+  // corrections are then the forward pass's here).
+  std::vector<PreparedScan> window, batch;
+  std::vector<Pose> poses;
+  const auto integrate = [&] {
+    std::vector<mapping::ScanView> views;
+    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, o.weight});
+    map.IntegrateRays(views);
+    (void)map.TakeChanges();  // a scratch map: no versions
+    batch.clear();
+  };
+  const auto flush = [&] {
+    if (window.empty()) return;
+    registrar.Register(map, window, poses);
+    for (auto& s : window) batch.push_back(std::move(s));
+    window.clear();
+    poses.clear();
+    if (batch.size() >= o.batch_pings) integrate();
+  };
+  std::unordered_set<uint64_t> seen_scans;
+  proto::LogRecord r;
+  uint64_t n = 0;
+  while (true) {
+    auto next = (*reader)->Next(r);
+    if (!next) return next.error();
+    if (!*next) break;
+    if (progress && (++n & 4095) == 0 && file_bytes)
+      progress(double((*reader)->offset()) / file_bytes);
+    if (r.has_sound_speed_profile()) {
+      (void)prep.UseProfile(r.sound_speed_profile());
+      continue;
+    }
+    if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    if (!seen_scans.insert(ScanKey(r)).second) continue;
+    const auto pose = trajectory.At(r.t());
+    if (!pose) continue;
+    const Pose corrected = registrar.Corrected(*pose);
+    window.push_back(prep.Prepare(r, corrected));
+    poses.push_back(corrected);
+    if (window.size() >= o.registration.window_pings) flush();
+  }
+  flush();
+  const auto& windows = registrar.windows();
+  std::vector<double> t;
+  for (const auto& w : windows) t.push_back(w.t_s);
+  return CorrectionTrack(std::move(t), SmoothCorrections(windows));
 }
 
 }  // namespace
@@ -245,7 +306,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     registrar.emplace(o.registration, cov_at, fallback);
     // Resuming: from the state the interrupted run had committed, so that the versions
     // are those an uninterrupted run gives.
-    if (resume_registration.is_object()) {
+    if (o.register_causal && resume_registration.is_object()) {
       const auto c = resume_registration.value("c", std::vector<double>{});
       const auto P = resume_registration.value("P", std::vector<double>{});
       if (c.size() == 6 && P.size() == 36) {
@@ -266,11 +327,43 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   mapping::TsdfVolume volume((*store)->site().tsdf);
   const auto& site = (*store)->site();
   const mapping::SiteFrame frame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m});
+  // Smoothed registration: the first pass, on the map as it was before this log (also when
+  // resuming, so that a resumed ingest gets the corrections of an uninterrupted one).
+  const bool smoothed = registrar && !o.register_causal;
+  CorrectionTrack track;
+  const auto pass_progress = [&](double p0) -> std::function<void(double)> {
+    if (!progress) return nullptr;
+    if (!smoothed) return progress;
+    return [&progress, p0](double f) { progress(p0 + 0.5 * f); };
+  };
+  if (smoothed) {
+    const int64_t base = !existing->empty() ? existing->front().parent
+                         : all->empty()     ? 0
+                                            : all->back().id;
+    mapping::TsdfVolume scratch(site.tsdf);
+    if (base > 0) {
+      if (auto r = (*store)->Reconstruct(base, scratch); !r) return r.error();
+    }
+    auto t = RegisterLog(o, header, trajectory, scratch, *registrar, pass_progress(0));
+    if (!t) return t.error();
+    track = std::move(*t);
+    out.registration = registrar->stats();
+    registrar.reset();
+  }
+  // After the first pass, whose scratch map is gone by now (one map at a time in memory).
   if (!all->empty()) {
     if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
   }
+  const auto ingest_progress = pass_progress(0.5);
+  char line[256];
+  const auto write_pose = [&](double t, const Pose& p) {
+    std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t, p.p_map.x(),
+                  p.p_map.y(), p.p_map.z(), p.q_map_body.x(), p.q_map_body.y(), p.q_map_body.z(),
+                  p.q_map_body.w());
+    registered_out << line;
+  };
 
-  // Pass 2: prepare, integrate, commit.
+  // The ingest pass: prepare, integrate, commit.
   ScanPreparer prep(header, o.prep);
   std::vector<PreparedScan> batch;
   double v_t0 = NAN, v_tmin = NAN, v_tmax = NAN;
@@ -288,15 +381,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     // to the store's map alone was measured worse on hrov (its pit floor is flat at the
     // resolution of the surface survey; see BENCHMARKS.md).
     registrar->Register(volume, window, window_poses);
-    char line[256];
     for (size_t i = 0; i < window.size(); ++i) {
-      if (registered_out.is_open()) {
-        const Pose& p = window_poses[i];
-        std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", window[i].t_s,
-                      p.p_map.x(), p.p_map.y(), p.p_map.z(), p.q_map_body.x(), p.q_map_body.y(),
-                      p.q_map_body.z(), p.q_map_body.w());
-        registered_out << line;
-      }
+      if (registered_out.is_open()) write_pose(window[i].t_s, window_poses[i]);
       batch.push_back(std::move(window[i]));
     }
     window.clear();
@@ -367,8 +453,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     auto next = (*reader)->Next(r);
     if (!next) return next.error();
     if (!*next) break;
-    if (progress && (++n & 4095) == 0 && file_bytes)
-      progress(double((*reader)->offset()) / file_bytes);
+    if (ingest_progress && (++n & 4095) == 0 && file_bytes)
+      ingest_progress(double((*reader)->offset()) / file_bytes);
     if (r.has_sound_speed_profile()) {
       (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
       continue;
@@ -393,6 +479,10 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       window.push_back(prep.Prepare(r, corrected));
       window_poses.push_back(corrected);
       if (window.size() >= o.registration.window_pings) flush_window();
+    } else if (smoothed) {
+      const Pose corrected = track.Corrected(*pose, r.t());
+      batch.push_back(prep.Prepare(r, corrected));
+      if (registered_out.is_open()) write_pose(r.t(), corrected);
     } else {
       batch.push_back(prep.Prepare(r, *pose));
     }

@@ -2,6 +2,7 @@
 #include "strata/ingest/map_registration.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -88,12 +89,59 @@ void MapRegistrar::Restore(const Eigen::Matrix<double, 6, 1>& c,
   started_ = true;
 }
 
-Pose MapRegistrar::Corrected(const Pose& pose) const {
+namespace {
+
+Pose Apply(const Vec6& c, const Pose& pose) {
   Pose out;
-  out.p_map = pose.p_map + c_.tail<3>();
-  out.q_map_body = (rotation::ExpQ(c_.head<3>()) * pose.q_map_body).normalized();
+  out.p_map = pose.p_map + c.tail<3>();
+  out.q_map_body = (rotation::ExpQ(c.head<3>()) * pose.q_map_body).normalized();
   return out;
 }
+
+}  // namespace
+
+Pose MapRegistrar::Corrected(const Pose& pose) const { return Apply(c_, pose); }
+
+std::vector<Vec6> SmoothCorrections(const std::vector<RegistrationWindow>& windows) {
+  const size_t n = windows.size();
+  std::vector<Vec6> out(n);
+  if (n == 0) return out;
+  out[n - 1] = windows[n - 1].c_post;
+  for (size_t k = n - 1; k-- > 0;) {
+    const RegistrationWindow &w = windows[k], &next = windows[k + 1];
+    if (next.restarted) {
+      out[k] = w.c_post;
+      continue;
+    }
+    // G = P_k|k F^T P_k+1|k^-1 with F = I; the prior of k+1 is positive definite (the
+    // localization's covariance or a posterior grown by the walk).
+    Mat6 prior = next.P_prior;
+    prior.diagonal().array() += 1e-15;
+    const Eigen::LDLT<Mat6> ldlt(prior);
+    const Mat6 G = ldlt.solve(w.P_post.transpose()).transpose();  // P_post P_prior^-1
+    const Vec6 c = w.c_post + G * (out[k + 1] - next.c_prior);
+    out[k] = ldlt.info() == Eigen::Success && c.allFinite() ? c : w.c_post;
+  }
+  return out;
+}
+
+CorrectionTrack::CorrectionTrack(std::vector<double> t_s, std::vector<Vec6> c)
+    : t_(std::move(t_s)), c_(std::move(c)) {
+  if (t_.size() != c_.size()) t_.clear(), c_.clear();
+}
+
+Vec6 CorrectionTrack::At(double t) const {
+  if (t_.empty()) return Vec6::Zero();
+  const auto it = std::upper_bound(t_.begin(), t_.end(), t);
+  if (it == t_.begin()) return c_.front();
+  if (it == t_.end()) return c_.back();
+  const size_t k = static_cast<size_t>(it - t_.begin());
+  const double span = t_[k] - t_[k - 1];
+  const double u = span > 0 ? (t - t_[k - 1]) / span : 1.0;
+  return (1 - u) * c_[k - 1] + u * c_[k];
+}
+
+Pose CorrectionTrack::Corrected(const Pose& pose, double t) const { return Apply(At(t), pose); }
 
 void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<PreparedScan>& scans,
                             std::vector<Pose>& poses) {
@@ -109,10 +157,13 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     ++stats_.bad_covariance;
     loc = ToWv(fallback_);
   }
+  bool restarted = false;
   if (!started_) {
     P_ = loc;
     started_ = true;
+    restarted = true;
   } else {
+    const Mat6 P_before = P_;
     const double dt = std::max(0.0, t - t_last_);
     P_.diagonal().head<3>().array() += o_.q_rot_rad * o_.q_rot_rad * dt;
     P_.diagonal().tail<3>().array() += o_.q_pos_m * o_.q_pos_m * dt;
@@ -121,11 +172,26 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     // the correction starts again from it. Keeping the old mean with the tighter
     // covariance would gate out the windows that should undo it.
     if (P_.trace() > loc.trace()) {
+      // For the smoother, a restart cuts the chain to the window before, unless there was
+      // no correction to forget and the localization's covariance covers the old one
+      // (then the restart is a prediction, with loc - P_before as the walk).
+      const Eigen::SelfAdjointEigenSolver<Mat6> gap(loc - P_before, Eigen::EigenvaluesOnly);
+      restarted =
+          !c_.isZero() || gap.eigenvalues().minCoeff() < -1e-12 * std::max(1.0, loc.trace());
+      if (!c_.isZero()) ++stats_.restarts;
       P_ = loc;
       c_.setZero();
     }
   }
   t_last_ = t;
+  {
+    RegistrationWindow rw;
+    rw.t_s = 0.5 * (scans.front().t_s + scans.back().t_s);
+    rw.c_prior = rw.c_post = c_;
+    rw.P_prior = rw.P_post = P_;
+    rw.restarted = restarted;
+    windows_.push_back(rw);
+  }
   Mat6 P = P_;
   P.diagonal().array() += 1e-12;  // a zero covariance block must not make it singular
   const Eigen::LDLT<Mat6> P_ldlt(P);
@@ -192,6 +258,8 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
   ++stats_.accepted;
   c_ += delta;
   P_ = 0.5 * (posterior + posterior.transpose());
+  windows_.back().c_post = c_;
+  windows_.back().P_post = P_;
   stats_.max_correction_pos_m = std::max(stats_.max_correction_pos_m, c_.tail<3>().norm());
   const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
   const Eigen::Quaterniond dq = rotation::ExpQ(w);

@@ -259,15 +259,15 @@ TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
 }
 
 TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadCommitted) {
-  // A second survey registered against the first one's map carries a correction from
-  // window to window. Killed between versions and run again, the ingest must continue
-  // from the correction of its last committed version (kept in that version's
-  // parameters), so that it commits exactly the versions of an uninterrupted run.
-  const std::vector<std::string> args = {"--version-every", "4", "--register"};
+  // A second survey registered (causally) against the first one's map carries a
+  // correction from window to window. Killed between versions and run again, the ingest
+  // must continue from the correction of its last committed version (kept in that
+  // version's parameters), so that it commits exactly the versions of an uninterrupted run.
+  const std::vector<std::string> args = {"--version-every", "4", "--register", "--register-causal"};
   CopyStore(BaseStore(), Path("ref"));
   const size_t base = StoreVersions(Path("ref")).size();
-  const auto r =
-      Strata("ingest " + SmallLogB() + " --store " + Path("ref") + " --version-every 4 --register");
+  const auto r = Strata("ingest " + SmallLogB() + " --store " + Path("ref") +
+                        " --version-every 4 --register --register-causal");
   ASSERT_EQ(r.exit_code, 0) << r.out;
   Reference ref(Path("ref"));
   ASSERT_GE(ref.versions().size(), base + 6);
@@ -290,6 +290,42 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
         ref.Check(store, /*complete=*/true, /*grids=*/false,
                   "registered ingest resumed after version " + std::to_string(seen.back().id));
         // The parameters too: the registration state of every version as in the reference.
+        const auto got = StoreVersions(store);
+        for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
+          EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
+      });
+  EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
+}
+
+TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterruptedRun) {
+  // Smoothed (the default): the first pass aligns the whole log to the map as it was
+  // before the log, also when the ingest resumes, so the resumed ingest integrates at the
+  // same smoothed poses and commits the versions an uninterrupted run does, bit for bit.
+  const std::vector<std::string> args = {"--version-every", "4", "--register"};
+  CopyStore(BaseStore(), Path("ref"));
+  const size_t base = StoreVersions(Path("ref")).size();
+  const auto r =
+      Strata("ingest " + SmallLogB() + " --store " + Path("ref") + " --version-every 4 --register");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  Reference ref(Path("ref"));
+  ASSERT_GE(ref.versions().size(), base + 6);
+  const auto p = nlohmann::json::parse(ref.versions().back().parameters);
+  EXPECT_TRUE(p.at("registration").at("smoothed").get<bool>());
+  EXPECT_FALSE(p.contains("registration_state"));  // nothing to carry: the first pass redoes it
+  // Some window aligned (else the smoothing is not tested).
+  EXPECT_EQ(r.out.find("registration: 0 windows"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find(" 0 aligned"), std::string::npos) << r.out;
+  const size_t k = base + (ref.versions().size() - base) / 2;
+  const bool landed = KillAndResume(
+      Path("store"), SmallLogB(), args, k,
+      [&](const std::string& store) { CopyStore(BaseStore(), store); },
+      [&](const VersionList& seen) {
+        return seen.size() > base && seen.size() < ref.versions().size();
+      },
+      [&](const std::string& store, const VersionList& seen) {
+        ref.Check(
+            store, /*complete=*/true, /*grids=*/false,
+            "smoothed registered ingest resumed after version " + std::to_string(seen.back().id));
         const auto got = StoreVersions(store);
         for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
           EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;

@@ -1,6 +1,7 @@
 // Scan-to-map registration (ingest/map_registration.h) on analytic surfaces integrated
 // into a TSDF: a known offset over a textured surface is recovered; on a flat floor only
-// the constrained direction moves (no sliding); a step beyond the covariance is refused.
+// the constrained direction moves (no sliding); a step beyond the covariance is refused;
+// the smoother carries a later window's correction back to the windows before it.
 #include "strata/ingest/map_registration.h"
 
 #include <gtest/gtest.h>
@@ -151,6 +152,10 @@ TEST(MapRegistration, AnImprovedLocalizationRestartsTheCorrection) {
   reg.Register(map, good, good_poses);
   EXPECT_LT(reg.correction().tail<3>().norm(), 0.01);
   EXPECT_LE(reg.covariance()(3, 3), 0.01 * 0.01);
+  // Counted, and the smoother's chain is cut there.
+  EXPECT_EQ(reg.stats().restarts, 1u);
+  ASSERT_EQ(reg.windows().size(), 2u);
+  EXPECT_TRUE(reg.windows()[1].restarted);
 }
 
 TEST(MapRegistration, ACovarianceThatIsNotOneFallsBackToTheDefault) {
@@ -168,6 +173,66 @@ TEST(MapRegistration, ACovarianceThatIsNotOneFallsBackToTheDefault) {
   ASSERT_EQ(reg.stats().accepted, 1u);
   EXPECT_LT((reg.correction().tail<3>() + error).norm(), 0.02);
   EXPECT_TRUE(reg.covariance().allFinite());
+}
+
+TEST(MapRegistration, TheSmootherIsTheRtsPassOfTheWindows) {
+  // Two windows by hand, as the filter records them: the first's posterior is a I with
+  // mean 0; the walk adds q I; the second measures m. With F = I the smoothed first is
+  // 0 + a / (a + q) (m - 0), and the second is its own posterior.
+  const double a = 0.04, q = 0.01;
+  std::vector<RegistrationWindow> w(2);
+  w[0].t_s = 10;
+  w[0].c_prior = w[0].c_post = Eigen::Matrix<double, 6, 1>::Zero();
+  w[0].P_prior = w[0].P_post = a * Mat6::Identity();
+  w[0].restarted = true;
+  w[1].t_s = 20;
+  w[1].c_prior = Eigen::Matrix<double, 6, 1>::Zero();
+  w[1].P_prior = (a + q) * Mat6::Identity();
+  Eigen::Matrix<double, 6, 1> m;
+  m << 0.001, -0.002, 0.003, 0.1, -0.2, 0.05;
+  w[1].c_post = m;
+  w[1].P_post = 0.001 * Mat6::Identity();
+  auto s = SmoothCorrections(w);
+  ASSERT_EQ(s.size(), 2u);
+  EXPECT_LT((s[0] - a / (a + q) * m).norm(), 1e-9) << s[0].transpose();
+  EXPECT_EQ(s[1], m);
+  // A restart cuts the chain: the first keeps its own.
+  w[1].restarted = true;
+  EXPECT_EQ(SmoothCorrections(w)[0], w[0].c_post);
+  // The track: linear between the windows' middles, held outside them.
+  const CorrectionTrack track({10.0, 20.0}, s);
+  EXPECT_LT((track.At(15) - 0.5 * (s[0] + s[1])).norm(), 1e-12);
+  EXPECT_EQ(track.At(0), s[0]);
+  EXPECT_EQ(track.At(99), s[1]);
+  Pose p;
+  p.p_map = Eigen::Vector3d(1, 2, 3);
+  EXPECT_LT((track.Corrected(p, 20).p_map - (p.p_map + m.tail<3>())).norm(), 1e-12);
+  EXPECT_TRUE(SmoothCorrections({}).empty());
+}
+
+TEST(MapRegistration, ALaterWindowCorrectsTheWindowsBeforeItOnceSmoothed) {
+  const auto map = Map(true);
+  const Eigen::Vector3d error(0.15, -0.10, 0.08);
+  MapRegistrar reg({}, Sigmas(0.3, 0.01), Diag(0.1, 0.01));
+  // First a window off the map (nothing to align to), then one over it, 10 s later, with
+  // the same pose error.
+  std::vector<PreparedScan> away, scans;
+  std::vector<Pose> away_poses, poses;
+  Window(true, Eigen::Vector3d(200, 0, 0) + error, away, away_poses);
+  reg.Register(map, away, away_poses);
+  Window(true, error, scans, poses);
+  for (auto& s : scans) s.t_s += 10;
+  reg.Register(map, scans, poses);
+  ASSERT_EQ(reg.stats().refused_few_points, 1u);
+  ASSERT_EQ(reg.stats().accepted, 1u);
+  ASSERT_EQ(reg.windows().size(), 2u);
+  // Forward, the first window had no correction; smoothed, it has the second's (the walk
+  // over 10 s is 1.6 cm, small against the 0.3 m prior).
+  EXPECT_EQ(reg.windows()[0].c_post.norm(), 0.0);
+  const auto s = SmoothCorrections(reg.windows());
+  EXPECT_LT((s[0].tail<3>() + error).norm(), 0.03) << s[0].transpose();
+  EXPECT_LT((s[1].tail<3>() + error).norm(), 0.02) << s[1].transpose();
+  EXPECT_NEAR(reg.windows()[0].t_s, 101, 1e-9);  // the middle of the window
 }
 
 }  // namespace

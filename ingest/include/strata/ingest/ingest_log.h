@@ -35,6 +35,15 @@ struct IngestOptions {
   /// the localizer's own, else the sidecar beside --poses (TRAJ.cov.jsonl), else
   /// `default_sigma_*`.
   bool register_to_map = false;
+  /// With register_to_map: how the corrections are made.
+  /// - false (the default): a first pass aligns every window of the log (to the store's
+  ///   map before this log, plus the log's scans as they are aligned); the windows'
+  ///   corrections are then smoothed (SmoothCorrections: each uses the windows after it
+  ///   too) and the scans integrated at the smoothed poses. Twice the reading and
+  ///   preparing, one more integration (ray model).
+  /// - true: each window's correction as the forward filter has it then, as a live system
+  ///   must; one pass. Its state is kept in each version for a resume.
+  bool register_causal = false;
   MapRegistrationOptions registration;
   double default_sigma_pos_m = 0.1, default_sigma_rot_rad = 0.0087;
   /// If set, the scans' corrected poses (TUM) are written here (with --register).

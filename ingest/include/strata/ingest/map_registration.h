@@ -21,6 +21,12 @@
 /// - Gate: the step's Mahalanobis distance under the prior, d^T P^-1 d, must be within
 ///   `gate_chi2` (6 degrees of freedom), and enough soundings must have found the surface;
 ///   otherwise the window is refused and keeps the correction it had.
+/// - Smoothing (what `strata ingest --register` does unless --register-causal): the filter
+///   records each window's prior and posterior (windows()), and SmoothCorrections runs the
+///   Rauch-Tung-Striebel pass back over them, so that each window's correction uses the
+///   windows after it too (a stretch that could not align gets its neighbours'); the
+///   ingest then integrates at the smoothed corrections, linear between windows
+///   (CorrectionTrack).
 #pragma once
 
 #include <Eigen/Core>
@@ -34,9 +40,13 @@
 namespace strata::ingest {
 
 struct MapRegistrationOptions {
-  size_t window_pings = 20;
+  size_t window_pings = 40;
   int iterations = 6;
-  float min_weight = 3.0f;      ///< voxels with less weight are not surface the map knows
+  /// Voxels with less weight are not surface the map knows. 1 (seen once, at the default
+  /// sensor weight) keeps this log's own scans of the passes before, seen once by the
+  /// time a window comes to them, and most of what a window overlaps. On hrov, 3 left
+  /// them out: 0.025 m APE instead of 0.019 (BENCHMARKS.md).
+  float min_weight = 1.0f;
   double max_abs_sdf_m = 0.35;  ///< samples further from the surface are left out
   double huber_m = 0.05;        ///< Huber threshold of the residual
   double point_sigma_m = 0.15;  ///< of one residual (neighbours are correlated)
@@ -54,7 +64,40 @@ struct MapRegistrationStats {
   uint64_t refused_solve = 0;       ///< the normal equations gave no finite step
   uint64_t bad_covariance = 0;      ///< windows whose localization covariance was not one
                                     ///< (NaN, a variance <= 0): the fallback was used
+  uint64_t restarts = 0;  ///< corrections forgotten: the localization became the better estimate
   double max_correction_pos_m = 0;  ///< of the running correction
+};
+
+/// The filter around one window, as the smoother needs it: the prior (the correction after
+/// the walk since the window before, or a restart) and the posterior (the prior again if
+/// the window was refused). Vectors [w v], covariances in that order.
+struct RegistrationWindow {
+  double t_s = 0;  ///< the middle of the window (data time)
+  Eigen::Matrix<double, 6, 1> c_prior, c_post;
+  Eigen::Matrix<double, 6, 6> P_prior, P_post;
+  bool restarted = false;  ///< the prior restarted from zero: no link to the window before
+};
+
+/// The corrections of all windows given all of them: a Rauch-Tung-Striebel pass backward
+/// over the forward filter's windows (the walk between windows has F = I, and a restart
+/// cuts the chain). Returns one correction [w v] per window.
+std::vector<Eigen::Matrix<double, 6, 1>> SmoothCorrections(
+    const std::vector<RegistrationWindow>& windows);
+
+/// A correction per time: linear between the windows' middles, held before the first and
+/// after the last.
+class CorrectionTrack {
+ public:
+  CorrectionTrack() = default;
+  CorrectionTrack(std::vector<double> t_s, std::vector<Eigen::Matrix<double, 6, 1>> c);
+  /// The pose at time t with the correction of t applied (as MapRegistrar::Corrected).
+  Pose Corrected(const Pose& pose, double t) const;
+  Eigen::Matrix<double, 6, 1> At(double t) const;
+  size_t size() const { return t_.size(); }
+
+ private:
+  std::vector<double> t_;
+  std::vector<Eigen::Matrix<double, 6, 1>> c_;
 };
 
 /// 6x6 covariance of the localization at a time, order [x y z rx ry rz] (PoseWithCov's).
@@ -84,6 +127,8 @@ class MapRegistrar {
                 std::vector<Pose>& poses);
 
   const MapRegistrationStats& stats() const { return stats_; }
+  /// Every window seen so far, in order (for SmoothCorrections).
+  const std::vector<RegistrationWindow>& windows() const { return windows_; }
   /// The running correction [w v] and its covariance.
   const Eigen::Matrix<double, 6, 1>& correction() const { return c_; }
   const Eigen::Matrix<double, 6, 6>& covariance() const { return P_; }
@@ -97,6 +142,7 @@ class MapRegistrar {
   double t_last_ = 0;
   bool started_ = false;
   MapRegistrationStats stats_;
+  std::vector<RegistrationWindow> windows_;
 };
 
 }  // namespace strata::ingest
