@@ -13,6 +13,7 @@ void RegisterSlamCommand(CLI::App& app) {
   struct Args {
     std::string log, poses, out, report, cov;
     ingest::SlamOptions o;
+    bool no_boresight = false, boresight = true;  // --boresight: the default, kept
   };
   auto a = std::make_shared<Args>();
   auto* cmd = app.add_subcommand(
@@ -56,10 +57,17 @@ void RegisterSlamCommand(CLI::App& app) {
                   "least Huber threshold, metres (per pass pair: at least 1.345 robust sigmas)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  cmd->add_flag("--boresight", a->o.estimate_boresight,
-                "also estimate one rotation of the multibeam's mounting for the survey (a "
-                "patch test); reported in degrees about body x, y, z, for ingest --boresight");
+  // On by default: a survey's sonar is bolted on, so one mount for it holds, and on
+  // surveys without a mount error the estimate is a few hundredths of a degree and moves
+  // the APE by under 1 mm; without it, a mount error bends the trajectory (BENCHMARKS.md).
+  cmd->add_flag("--no-boresight", a->no_boresight,
+                "keep the multibeam's mounting as the header has it; by default one rotation of "
+                "it is estimated for the survey (a patch test), reported in degrees about body "
+                "x, y, z for ingest --boresight");
+  cmd->add_flag("--boresight", a->boresight, "the default (kept for older scripts)")
+      ->excludes("--no-boresight");
   cmd->callback([a] {
+    a->o.estimate_boresight = !a->no_boresight;
     a->o.default_sigma.pos_m.setConstant(a->o.default_sigma.pos_m(0));
     a->o.default_sigma.rot_rad.setConstant(a->o.default_sigma.rot_rad(0));
     const auto poses = Unwrap(ingest::PoseTrajectory::ReadTum(a->poses));
