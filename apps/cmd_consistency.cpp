@@ -40,8 +40,8 @@ void AddConsistencyCommand(CLI::App* eval) {
       ->capture_default_str();
   cmd->add_flag("--json", a->json, "print the report as one JSON object");
   cmd->add_option("--boresight", a->boresight,
-                  "X,Y,Z degrees: the multibeam's mounting corrected by this rotation (strata "
-                  "slam --boresight)");
+                  "X,Y,Z degrees: the multibeam's mounting corrected by this rotation (as "
+                  "strata slam prints it)");
   cmd->callback([a] {
     if (!a->boresight.empty()) {
       const auto b = ParseBoresightDeg(a->boresight);

@@ -209,7 +209,7 @@ void RegisterStoreCommands(CLI::App& app) {
   auto boresight = std::make_shared<std::string>();
   ingest->add_option("--boresight", *boresight,
                      "X,Y,Z degrees: correct the multibeam's mounting by this rotation about "
-                     "body x, y, z (strata slam --boresight estimates it)");
+                     "body x, y, z (strata slam estimates it)");
   ingest->callback([o, model, boresight] {
     o->beam_model = *model == "beam";
     if (!boresight->empty()) {

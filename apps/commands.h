@@ -32,7 +32,7 @@ inline void Unwrap(Result<void> r) {
   if (!r.ok()) throw DataError(r.error().message);
 }
 
-/// `--boresight X,Y,Z` (degrees about body x, y, z, as strata slam --boresight prints it)
+/// `--boresight X,Y,Z` (degrees about body x, y, z, as strata slam prints it)
 /// as a rotation vector in radians; a CLI::ValidationError naming the flag otherwise.
 inline std::array<double, 3> ParseBoresightDeg(const std::string& text) {
   double v[3];

@@ -132,8 +132,9 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
   auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader) return reader.error();
   const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
-  // Aligned windows join the map in batches of batch_pings, as in a causal ingest (whose
-  // corrections are then the forward pass's here).
+  // Aligned windows join the map in batches of batch_pings, as in a causal ingest; unlike
+  // it, with the ray model always (the map is only aligned to), and with no batch cut at
+  // version boundaries.
   std::vector<PreparedScan> window, batch;
   std::vector<Pose> poses;
   const auto integrate = [&] {

@@ -2,7 +2,6 @@
 #include "strata/ingest/map_registration.h"
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -98,6 +97,22 @@ Pose Apply(const Vec6& c, const Pose& pose) {
   return out;
 }
 
+/// Moves a window's scans (soundings and origins) and their poses by the rotation dq about
+/// each scan's vehicle position and the translation v.
+void MoveWindow(std::vector<PreparedScan>& scans, std::vector<Pose>& poses,
+                const Eigen::Quaterniond& dq, const Eigen::Vector3d& v) {
+  for (size_t s = 0; s < scans.size(); ++s) {
+    const Eigen::Vector3d p = poses[s].p_map;
+    for (Eigen::Vector3f& xf : scans[s].points_map) {
+      const Eigen::Vector3d x = xf.cast<double>();
+      xf = (p + dq * (x - p) + v).cast<float>();
+    }
+    scans[s].origin_map = p + dq * (scans[s].origin_map - p) + v;
+    poses[s].p_map = p + v;
+    poses[s].q_map_body = (dq * poses[s].q_map_body).normalized();
+  }
+}
+
 }  // namespace
 
 Pose MapRegistrar::Corrected(const Pose& pose) const { return Apply(c_, pose); }
@@ -113,21 +128,26 @@ std::vector<Vec6> SmoothCorrections(const std::vector<RegistrationWindow>& windo
       out[k] = w.c_post;
       continue;
     }
-    // G = P_k|k F^T P_k+1|k^-1 with F = I; the prior of k+1 is positive definite (the
-    // localization's covariance or a posterior grown by the walk).
-    Mat6 prior = next.P_prior;
+    // G = P_k|k F^T P_k+1|k^-1 with F = I, P_k+1|k being the walk's prediction (P_link:
+    // also where the filter capped its prior at the localization's with no correction
+    // to forget, so that the link weakens with the time between the windows).
+    Mat6 prior = next.P_link;
     prior.diagonal().array() += 1e-15;
     const Eigen::LDLT<Mat6> ldlt(prior);
-    const Mat6 G = ldlt.solve(w.P_post.transpose()).transpose();  // P_post P_prior^-1
+    const Mat6 G = ldlt.solve(w.P_post.transpose()).transpose();  // P_post P_link^-1
     const Vec6 c = w.c_post + G * (out[k + 1] - next.c_prior);
     out[k] = ldlt.info() == Eigen::Success && c.allFinite() ? c : w.c_post;
   }
   return out;
 }
 
-CorrectionTrack::CorrectionTrack(std::vector<double> t_s, std::vector<Vec6> c)
-    : t_(std::move(t_s)), c_(std::move(c)) {
-  if (t_.size() != c_.size()) t_.clear(), c_.clear();
+CorrectionTrack::CorrectionTrack(std::vector<double> t_s, std::vector<Vec6> c) {
+  if (t_s.size() != c.size()) return;
+  // In time order (a ping logged late can put a window's middle behind the one before).
+  std::vector<size_t> order(t_s.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return t_s[a] < t_s[b]; });
+  for (size_t i : order) t_.push_back(t_s[i]), c_.push_back(c[i]);
 }
 
 Vec6 CorrectionTrack::At(double t) const {
@@ -158,27 +178,29 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     loc = ToWv(fallback_);
   }
   bool restarted = false;
+  Mat6 P_link;  // the prior by the walk alone, before any restart
   if (!started_) {
-    P_ = loc;
+    P_ = P_link = loc;
     started_ = true;
     restarted = true;
   } else {
-    const Mat6 P_before = P_;
     const double dt = std::max(0.0, t - t_last_);
     P_.diagonal().head<3>().array() += o_.q_rot_rad * o_.q_rot_rad * dt;
     P_.diagonal().tail<3>().array() += o_.q_pos_m * o_.q_pos_m * dt;
+    P_link = P_;
     // Knowing less than the localization itself (it improved: a fix came back, or the
     // windows have not aligned for long): the localization is the better estimate, and
     // the correction starts again from it. Keeping the old mean with the tighter
     // covariance would gate out the windows that should undo it.
     if (P_.trace() > loc.trace()) {
-      // For the smoother, a restart cuts the chain to the window before, unless there was
-      // no correction to forget and the localization's covariance covers the old one
-      // (then the restart is a prediction, with loc - P_before as the walk).
-      const Eigen::SelfAdjointEigenSolver<Mat6> gap(loc - P_before, Eigen::EigenvaluesOnly);
-      restarted =
-          !c_.isZero() || gap.eigenvalues().minCoeff() < -1e-12 * std::max(1.0, loc.trace());
-      if (!c_.isZero()) ++stats_.restarts;
+      if (!c_.isZero()) {
+        // A correction is forgotten: the smoother's chain is cut here. The window's scans
+        // were prepared at the old correction (Corrected()); they go back to the
+        // localization's poses, which the step below is then measured from.
+        restarted = true;
+        ++stats_.restarts;
+        MoveWindow(scans, poses, rotation::ExpQ(-c_.head<3>()), -c_.tail<3>());
+      }
       P_ = loc;
       c_.setZero();
     }
@@ -189,6 +211,7 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     rw.t_s = 0.5 * (scans.front().t_s + scans.back().t_s);
     rw.c_prior = rw.c_post = c_;
     rw.P_prior = rw.P_post = P_;
+    rw.P_link = P_link;
     rw.restarted = restarted;
     windows_.push_back(rw);
   }
@@ -261,18 +284,7 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
   windows_.back().c_post = c_;
   windows_.back().P_post = P_;
   stats_.max_correction_pos_m = std::max(stats_.max_correction_pos_m, c_.tail<3>().norm());
-  const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
-  const Eigen::Quaterniond dq = rotation::ExpQ(w);
-  for (size_t s = 0; s < scans.size(); ++s) {
-    const Eigen::Vector3d p = poses[s].p_map;
-    for (Eigen::Vector3f& xf : scans[s].points_map) {
-      const Eigen::Vector3d x = xf.cast<double>();
-      xf = (p + dq * (x - p) + v).cast<float>();
-    }
-    scans[s].origin_map = p + dq * (scans[s].origin_map - p) + v;
-    poses[s].p_map = p + v;
-    poses[s].q_map_body = (dq * poses[s].q_map_body).normalized();
-  }
+  MoveWindow(scans, poses, rotation::ExpQ(delta.head<3>()), delta.tail<3>());
 }
 
 }  // namespace strata::ingest

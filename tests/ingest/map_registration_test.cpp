@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 
 namespace strata::ingest {
 namespace {
@@ -143,14 +144,28 @@ TEST(MapRegistration, AnImprovedLocalizationRestartsTheCorrection) {
   reg.Register(map, scans, poses);
   ASSERT_EQ(reg.stats().accepted, 1u);
   ASSERT_GT(reg.correction().tail<3>().norm(), 0.1);
-  // Now the localization is right to 1 cm: the old correction is not kept.
+  // Now the localization is right to 1 cm: the old correction is not kept. The window
+  // is prepared as ingest prepares it, at the poses Corrected() gives (the old
+  // correction's): the restart takes it back to the localization's poses.
   sigma = 0.01;
+  const Eigen::Vector3d old_shift = reg.correction().tail<3>();
   std::vector<PreparedScan> good;
   std::vector<Pose> good_poses;
-  Window(true, Eigen::Vector3d::Zero(), good, good_poses);
-  for (auto& s : good) s.t_s += 1000;
+  Window(true, old_shift, good, good_poses);
+  for (size_t i = 0; i < good.size(); ++i) {
+    good[i].t_s += 1000;
+    Pose loc = good_poses[i];
+    loc.p_map -= old_shift;  // the localization's pose: the truth
+    ASSERT_LT((reg.Corrected(loc).p_map - good_poses[i].p_map).norm(), 1e-9);
+  }
   reg.Register(map, good, good_poses);
   EXPECT_LT(reg.correction().tail<3>().norm(), 0.01);
+  // The window's soundings and poses are where the truth has them, not shifted by the
+  // forgotten correction.
+  EXPECT_LT((good_poses[1].p_map - Eigen::Vector3d(0, 0.5, 10)).norm(), 0.01);
+  const Eigen::Vector3f x = good[1].points_map[good[1].points_map.size() / 2];
+  EXPECT_NEAR(x.z(), Height(x.x(), x.y(), true), 0.01);
+  EXPECT_NEAR(x.x(), 0.0, 3.01);  // a sounding of the window around (0, 0.5)
   EXPECT_LE(reg.covariance()(3, 3), 0.01 * 0.01);
   // Counted, and the smoother's chain is cut there.
   EXPECT_EQ(reg.stats().restarts, 1u);
@@ -183,11 +198,11 @@ TEST(MapRegistration, TheSmootherIsTheRtsPassOfTheWindows) {
   std::vector<RegistrationWindow> w(2);
   w[0].t_s = 10;
   w[0].c_prior = w[0].c_post = Eigen::Matrix<double, 6, 1>::Zero();
-  w[0].P_prior = w[0].P_post = a * Mat6::Identity();
+  w[0].P_prior = w[0].P_post = w[0].P_link = a * Mat6::Identity();
   w[0].restarted = true;
   w[1].t_s = 20;
   w[1].c_prior = Eigen::Matrix<double, 6, 1>::Zero();
-  w[1].P_prior = (a + q) * Mat6::Identity();
+  w[1].P_prior = w[1].P_link = (a + q) * Mat6::Identity();
   Eigen::Matrix<double, 6, 1> m;
   m << 0.001, -0.002, 0.003, 0.1, -0.2, 0.05;
   w[1].c_post = m;
@@ -208,6 +223,69 @@ TEST(MapRegistration, TheSmootherIsTheRtsPassOfTheWindows) {
   p.p_map = Eigen::Vector3d(1, 2, 3);
   EXPECT_LT((track.Corrected(p, 20).p_map - (p.p_map + m.tail<3>())).norm(), 1e-12);
   EXPECT_TRUE(SmoothCorrections({}).empty());
+}
+
+TEST(MapRegistration, TheSmootherGivesTheLeastSquaresSolutionOfAllWindows) {
+  // Six windows with full (non-commuting) covariances, one refused (no information): the
+  // RTS pass over the forward filter's records must give the minimiser of the whole
+  // problem, prior + walk + every window's information, solved densely.
+  constexpr int n = 6, d = 6;
+  std::srand(7);
+  const auto spd = [](double scale) {
+    const Mat6 a = Mat6::Random();
+    return Mat6(scale * (a * a.transpose() + 0.5 * Mat6::Identity()));
+  };
+  const Mat6 P0 = spd(0.01);
+  std::vector<Mat6> Q(n), H(n);
+  std::vector<Eigen::Matrix<double, 6, 1>> b(n);
+  for (int k = 0; k < n; ++k) {
+    Q[k] = spd(0.001);
+    H[k] = k == 3 ? Mat6::Zero().eval() : spd(100.0);
+    b[k] = k == 3 ? Eigen::Matrix<double, 6, 1>::Zero().eval()
+                  : Eigen::Matrix<double, 6, 1>::Random().eval();
+  }
+  // The forward filter, recorded as MapRegistrar records it (information-form updates).
+  std::vector<RegistrationWindow> w(n);
+  Eigen::Matrix<double, 6, 1> c = Eigen::Matrix<double, 6, 1>::Zero();
+  Mat6 P = P0;
+  for (int k = 0; k < n; ++k) {
+    if (k > 0) P += Q[k];
+    w[k].t_s = 10.0 * k;
+    w[k].c_prior = c;
+    w[k].P_prior = w[k].P_link = P;
+    w[k].restarted = k == 0;
+    const Mat6 Y = P.inverse() + H[k];
+    P = Y.inverse();
+    c = P * (w[k].P_prior.inverse() * c + b[k]);
+    w[k].c_post = c;
+    w[k].P_post = P;
+  }
+  // The dense problem: min x0' P0^-1 x0 / 2 + sum (x_k - x_k-1)' Q_k^-1 (...) / 2
+  //                        + sum (x_k' H_k x_k / 2 - b_k' x_k).
+  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(n * d, n * d);
+  Eigen::VectorXd r = Eigen::VectorXd::Zero(n * d);
+  J.block<d, d>(0, 0) += P0.inverse();
+  for (int k = 0; k < n; ++k) {
+    J.block<d, d>(k * d, k * d) += H[k];
+    r.segment<d>(k * d) += b[k];
+    if (k > 0) {
+      const Mat6 Qi = Q[k].inverse();
+      J.block<d, d>(k * d, k * d) += Qi;
+      J.block<d, d>((k - 1) * d, (k - 1) * d) += Qi;
+      J.block<d, d>(k * d, (k - 1) * d) -= Qi;
+      J.block<d, d>((k - 1) * d, k * d) -= Qi;
+    }
+  }
+  const Eigen::VectorXd x = J.ldlt().solve(r);
+  const auto s = SmoothCorrections(w);
+  ASSERT_EQ(s.size(), size_t{n});
+  for (int k = 0; k < n; ++k) {
+    EXPECT_LT((s[k] - x.segment<d>(k * d)).norm(), 1e-9 * (1 + x.norm()))
+        << "window " << k << ": " << s[k].transpose() << " vs " << x.segment<d>(k * d).transpose();
+  }
+  // The forward estimate of the refused window differs from the smoothed one (else this
+  // would not test the backward pass).
+  EXPECT_GT((w[3].c_post - x.segment<d>(3 * d)).norm(), 1e-3);
 }
 
 TEST(MapRegistration, ALaterWindowCorrectsTheWindowsBeforeItOnceSmoothed) {

@@ -31,7 +31,7 @@ struct IngestOptions {
   bool skip_corrupt = false;
   ScanPrepConfig prep;
   /// Align each window of scans to the store's map before integrating it, and correct the
-  /// poses after it (map_registration.h). The prior is the localization's covariance:
+  /// poses by it (map_registration.h). The prior is the localization's covariance:
   /// the localizer's own, else the sidecar beside --poses (TRAJ.cov.jsonl), else
   /// `default_sigma_*`.
   bool register_to_map = false;

@@ -1,7 +1,8 @@
 /// @file map_registration.h
 /// @brief Scan-to-map registration during ingest (`strata ingest --register`): each short
-/// window of pings is aligned to the store's TSDF surface before it is integrated, and the
-/// alignment corrects the poses of the pings after it.
+/// window of pings is aligned to the store's TSDF surface before it is integrated; the
+/// alignment corrects the window's poses and, through the filter below, those after it
+/// (or, smoothed, those before it too).
 ///
 /// Method:
 /// - The correction c = [w v] (a rotation vector and a translation, map frame) is applied to
@@ -75,17 +76,20 @@ struct RegistrationWindow {
   double t_s = 0;  ///< the middle of the window (data time)
   Eigen::Matrix<double, 6, 1> c_prior, c_post;
   Eigen::Matrix<double, 6, 6> P_prior, P_post;
-  bool restarted = false;  ///< the prior restarted from zero: no link to the window before
+  /// The walk's prediction from the window before (P_prior unless the filter capped it
+  /// at the localization's covariance): the smoother's link.
+  Eigen::Matrix<double, 6, 6> P_link;
+  bool restarted = false;  ///< a correction was forgotten: no link to the window before
 };
 
 /// The corrections of all windows given all of them: a Rauch-Tung-Striebel pass backward
-/// over the forward filter's windows (the walk between windows has F = I, and a restart
-/// cuts the chain). Returns one correction [w v] per window.
+/// over the forward filter's windows (the walk between windows has F = I and covariance
+/// P_link, and a restart cuts the chain). Returns one correction [w v] per window.
 std::vector<Eigen::Matrix<double, 6, 1>> SmoothCorrections(
     const std::vector<RegistrationWindow>& windows);
 
-/// A correction per time: linear between the windows' middles, held before the first and
-/// after the last.
+/// A correction per time: linear between the windows' middles (sorted by time), held
+/// before the first and after the last.
 class CorrectionTrack {
  public:
   CorrectionTrack() = default;

@@ -31,7 +31,7 @@ struct ScanPrepConfig {
   double min_echo_snr = 4.0;
   /// A correction of the scanning sensors' mounting from the log header: a rotation
   /// vector in the body frame, q_body_sensor -> exp(boresight) q_body_sensor (e.g. the
-  /// boresight that strata slam --boresight estimates). Zero: the header as it is.
+  /// boresight that strata slam estimates). Zero: the header as it is.
   Eigen::Vector3d boresight_rad = Eigen::Vector3d::Zero();
 };
 

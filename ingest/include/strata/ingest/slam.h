@@ -75,7 +75,8 @@ struct SlamOptions {
   /// Also estimate one rotation of the scanning sensor's mounting for the whole survey
   /// (a boresight calibration, as a patch test gives): a mount error tilts opposite
   /// passes in opposite directions, and without this unknown the trajectory would be
-  /// bent to make up for it. Prior: zero with this sigma per axis.
+  /// bent to make up for it. Prior: zero with this sigma per axis. Off here (the
+  /// library's callers choose), on in `strata slam` unless --no-boresight.
   bool estimate_boresight = false;
   double boresight_sigma_rad = 0.035;
 };
