@@ -98,6 +98,28 @@ class IngestBadInput : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  /// The second survey (SmallLogB) ingested with `args` into a copy of BaseStore(), killed
+  /// between two of its versions after the `base` of the store and run again: the versions,
+  /// parameters included, are those of `ref` (the uninterrupted run).
+  void ExpectAResumeGivesTheReference(Reference& ref, size_t base,
+                                      const std::vector<std::string>& args,
+                                      const std::string& what) {
+    const size_t k = base + (ref.versions().size() - base) / 2;
+    const bool landed = KillAndResume(
+        Path("store"), SmallLogB(), args, k,
+        [&](const std::string& store) { CopyStore(BaseStore(), store); },
+        [&](const VersionList& seen) {
+          return seen.size() > base && seen.size() < ref.versions().size();
+        },
+        [&](const std::string& store, const VersionList& seen) {
+          ref.Check(store, /*complete=*/true, /*grids=*/false,
+                    what + " resumed after version " + std::to_string(seen.back().id));
+          const auto got = StoreVersions(store);
+          for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
+            EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
+        });
+    EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
+  }
   /// `strata ingest LOG --store STORE --poses TRUTH EXTRA`.
   static strata::testing::Run Ingest(const std::string& log, const std::string& store,
                                      const std::string& extra = "") {
@@ -279,22 +301,8 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
       carried |= c != 0.0;
   }
   ASSERT_TRUE(carried) << r.out;
-  const size_t k = base + (ref.versions().size() - base) / 2;
-  const bool landed = KillAndResume(
-      Path("store"), SmallLogB(), args, k,
-      [&](const std::string& store) { CopyStore(BaseStore(), store); },
-      [&](const VersionList& seen) {
-        return seen.size() > base && seen.size() < ref.versions().size();
-      },
-      [&](const std::string& store, const VersionList& seen) {
-        ref.Check(store, /*complete=*/true, /*grids=*/false,
-                  "registered ingest resumed after version " + std::to_string(seen.back().id));
-        // The parameters too: the registration state of every version as in the reference.
-        const auto got = StoreVersions(store);
-        for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
-          EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
-      });
-  EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
+  // The parameters too: the registration state of every version as in the reference.
+  ExpectAResumeGivesTheReference(ref, base, args, "registered ingest");
 }
 
 TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterruptedRun) {
@@ -315,22 +323,7 @@ TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterrupte
   // Some window aligned (else the smoothing is not tested).
   EXPECT_EQ(r.out.find("registration: 0 windows"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find(" 0 aligned"), std::string::npos) << r.out;
-  const size_t k = base + (ref.versions().size() - base) / 2;
-  const bool landed = KillAndResume(
-      Path("store"), SmallLogB(), args, k,
-      [&](const std::string& store) { CopyStore(BaseStore(), store); },
-      [&](const VersionList& seen) {
-        return seen.size() > base && seen.size() < ref.versions().size();
-      },
-      [&](const std::string& store, const VersionList& seen) {
-        ref.Check(
-            store, /*complete=*/true, /*grids=*/false,
-            "smoothed registered ingest resumed after version " + std::to_string(seen.back().id));
-        const auto got = StoreVersions(store);
-        for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
-          EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
-      });
-  EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
+  ExpectAResumeGivesTheReference(ref, base, args, "smoothed registered ingest");
 }
 
 TEST_F(IngestBadInput, PingsWithZeroAndAHundredThousandBeams) {
