@@ -6,9 +6,11 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <unordered_set>
 
 #include "strata/ingest/localizer.h"
@@ -118,6 +120,40 @@ uint64_t ScanKey(const proto::LogRecord& r) {
 
 double Now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+/// The settings in which two versions' parameters (ParametersJson) differ, as "name:
+/// before -> now" (at most four), leaving out what is meant to change from version to
+/// version (the record range, completion, the registration's running state).
+std::string SettingsDiff(const json& before, const json& now) {
+  std::map<std::string, std::string> a, b;
+  const std::function<void(const json&, const std::string&, std::map<std::string, std::string>&)>
+      flatten = [&](const json& j, const std::string& prefix, auto& out) {
+        for (auto it = j.begin(); it != j.end(); ++it) {
+          const std::string key = prefix + it.key();
+          if (key == "log_complete" || key == "log_scan_records" || key == "registration_state")
+            continue;
+          if (it->is_object())
+            flatten(*it, key + ".", out);
+          else
+            out[key] = it->dump();
+        }
+      };
+  flatten(before, "", a);
+  flatten(now, "", b);
+  std::set<std::string> keys;
+  for (const auto& m : {&a, &b})
+    for (const auto& [key, value] : *m) keys.insert(key);
+  std::string diff;
+  int n = 0;
+  for (const std::string& key : keys) {
+    const auto ia = a.find(key), ib = b.find(key);
+    if (ia != a.end() && ib != b.end() && ia->second == ib->second) continue;
+    if (++n > 4) return diff + ", ...";
+    diff += (diff.empty() ? "" : ", ") + key + ": " + (ia != a.end() ? ia->second : "unset") +
+            " -> " + (ib != b.end() ? ib->second : "unset");
+  }
+  return diff;
 }
 
 /// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
@@ -260,6 +296,22 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       resume_records = std::max(resume_records, to);
     } else
       resume_after = std::max(resume_after, v.data_t1_s);
+  }
+  // A resume is made with the settings of the interrupted run: others would make the
+  // log's later versions another way than its first ones (nothing is written).
+  if (!existing->empty()) {
+    const json before = json::parse(existing->back().parameters, nullptr, false);
+    if (before.is_object()) {
+      const json now = json::parse(
+          ParametersJson(o, (*store)->site().tsdf, false, !localize && o.poses_path.empty(), 0, 0));
+      if (const std::string diff = SettingsDiff(before, now); !diff.empty())
+        return MakeError(ErrorCode::kInvalidArgument,
+                         "log " + o.log_path + " was interrupted after version " +
+                             std::to_string(existing->back().id) + " of store " + o.store_dir +
+                             ", made with other settings than now (" + diff +
+                             "); resume it with the options it was started with (nothing was "
+                             "written)");
+    }
   }
   std::shared_ptr<LocalizationResult> localization;
   if (localize) {

@@ -280,6 +280,40 @@ TEST_F(IngestBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
   EXPECT_TRUE(landed) << "no kill landed between versions " << k << " and " << k + 1;
 }
 
+TEST_F(IngestBadInput, AResumeWithOtherSettingsIsRefusedAndWritesNothing) {
+  // Killed between versions with --weight 0.5, then run again with the default weight:
+  // refused, naming the setting, with nothing written; with the first options it resumes.
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    const std::string store = Path("store-" + std::to_string(attempt));
+    const std::vector<std::string> cmd = {"ingest",   SmallLog(),   "--store",         store,
+                                          "--poses",  SmallPoses(), "--version-every", "2",
+                                          "--weight", "0.5"};
+    VersionList seen;
+    KillWhen(
+        Spawn(cmd), [&] { return StoreVersions(store).size() >= 2; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (seen.empty() || nlohmann::json::parse(seen.back().parameters).value("log_complete", false))
+      continue;  // the kill missed the window: try again
+    const auto other = Strata("ingest " + SmallLog() + " --store " + store + " --poses " +
+                              SmallPoses() + " --version-every 2");
+    EXPECT_EQ(other.exit_code, 1) << other.out;
+    EXPECT_NE(other.out.find("interrupted after version " + std::to_string(seen.back().id)),
+              std::string::npos)
+        << other.out;
+    EXPECT_NE(other.out.find("weight: 0.5 -> 1.0"), std::string::npos) << other.out;
+    EXPECT_EQ(StoreVersions(store).size(), seen.size()) << "a refused resume wrote a version";
+    std::string line;
+    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
+    const auto same = Strata(line);
+    ASSERT_EQ(same.exit_code, 0) << same.out;
+    const auto after = StoreVersions(store);
+    ASSERT_GT(after.size(), seen.size());
+    EXPECT_TRUE(nlohmann::json::parse(after.back().parameters).value("log_complete", false));
+    return;
+  }
+  FAIL() << "no kill landed between two versions in 5 attempts";
+}
+
 TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadCommitted) {
   // A second survey registered (causally) against the first one's map carries a
   // correction from window to window. Killed between versions and run again, the ingest
