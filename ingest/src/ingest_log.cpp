@@ -300,7 +300,11 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   // A resume is made with the settings of the interrupted run: others would make the
   // log's later versions another way than its first ones (nothing is written).
   if (!existing->empty()) {
-    const json before = json::parse(existing->back().parameters, nullptr, false);
+    json before = json::parse(existing->back().parameters, nullptr, false);
+    // Registration written before smoothing existed was causal.
+    if (before.is_object() && before.contains("registration") &&
+        before["registration"].is_object() && !before["registration"].contains("smoothed"))
+      before["registration"]["smoothed"] = false;
     if (before.is_object()) {
       const json now = json::parse(
           ParametersJson(o, (*store)->site().tsdf, false, !localize && o.poses_path.empty(), 0, 0));
