@@ -43,6 +43,30 @@ class LeafCache {
   };
   LeafCache() : slots_(size_t{1} << kBits) {}
   Entry& At(uint64_t key) { return slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)]; }
+  /// Looks the leaf pair of `key` (voxel ijk in it) up in the trees into its slot. Out of
+  /// line: the march's loop calls it on a miss only, mostly a leaf's first visit.
+  template <class SdfAccessor, class WeightAccessor>
+  [[gnu::noinline]] Entry& Fill(uint64_t key, const openvdb::Coord& ijk, SdfAccessor& sdf_acc,
+                                WeightAccessor& w_acc) {
+    Entry& e = At(key);
+    e.key = key;
+    e.sdf = sdf_acc.probeLeaf(ijk);
+    e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
+    e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
+    e.wv = e.w ? e.w->buffer().data() : nullptr;
+    // Waiting for the leaf buffers' cache lines is most of the march's time: on a miss
+    // (mostly a leaf's first visit), ask for all of them at once (a band covers most of
+    // the leaf, and the rays after this one will need the rest).
+    if (e.dv && e.wv) {
+      for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
+        __builtin_prefetch(e.dv + i, 1);
+      }
+      for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(uint16_t))) {
+        __builtin_prefetch(e.wv + i, 1);
+      }
+    }
+    return e;
+  }
 
  private:
   static constexpr int kBits = 10;
@@ -299,12 +323,21 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   make_leaves();
   group.wait();
 
-  // 3. The march, one colour after another.
-  const float erosion = config_.carve_erosion, keep = config_.carve_keep;
-  const float w_step = weight_step_, inv_w_step = inv_weight_step_;
-  const float max_code = max_weight_code_;
-  const float ftrunc = static_cast<float>(trunc);
-  const double carve_inside = config_.carve_inside_m;
+  // 3. The march, one colour after another. What the voxel loop reads is copied into each
+  //    task's own frame (not read through the closures), and the leaf cache's refill is
+  //    out of line: the loop then keeps its state in registers.
+  struct Constants {
+    double trunc, carve_inside;
+    float ftrunc, erosion, keep, w_step, inv_w_step, max_code;
+  };
+  const Constants constants{trunc,
+                            config_.carve_inside_m,
+                            static_cast<float>(trunc),
+                            config_.carve_erosion,
+                            config_.carve_keep,
+                            weight_step_,
+                            inv_weight_step_,
+                            max_weight_code_};
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
   tbb::enumerable_thread_specific<RecentKeys> touched_recent;
@@ -317,18 +350,18 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     }
     tbb::parallel_for(size_t{0}, mine.size(), [&](size_t m) {
       const Tile& tile = tiles[mine[m]];
+      const Constants c = constants;
       auto sdf_acc = sdf_->getAccessor();
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
       auto& recent = touched_recent.local();
       auto& cache = leaf_cache.local();
-      auto& bbox = touched_bbox.local();
+      openvdb::CoordBBox tile_bbox;
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
         const Ray& ray = rays[order[k]];
         const Eigen::Vector3d& o = scans[ray.scan].origin_map;
         const Segment seg = segment(ray);
-        uint64_t last = ~0ull;
         // The carve band only matters where it crosses mapped leaves: look at leaf
         // resolution first and march voxels only if there are some.
         bool mapped = false;
@@ -352,47 +385,32 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           float* dv = nullptr;  // their values, written in place
           uint16_t* wv = nullptr;
           uint64_t leaf_key = 0;
+          bool leaf_unrecorded = false;  // written here, not yet in the touched list
           // A ray's voxels are monotone along each axis, so the bounding box of those it
           // wrote is that of the first and the last.
           openvdb::Coord first_written, last_written;
           bool wrote = false;
+          uint64_t surface = 0, eroded = 0, gone = 0;
           const auto enter = [&](openvdb::Coord ijk) {
             leaf_key = LeafKey(ijk);
-            LeafCache::Entry& e = cache.At(leaf_key);
-            if (e.key != leaf_key) {
-              e.key = leaf_key;
-              e.sdf = sdf_acc.probeLeaf(ijk);
-              e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
-              e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
-              e.wv = e.w ? e.w->buffer().data() : nullptr;
-              // Waiting for the leaf buffers' cache lines is most of the march's time: on
-              // a miss of the thread's leaf cache (mostly its first visit of a leaf), ask
-              // for all of them at once (a band covers most of the leaf, and the rays
-              // after this one will need the rest).
-              if (e.dv && e.wv) {
-                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(float))) {
-                  __builtin_prefetch(e.dv + i, 1);
-                }
-                for (int i = 0; i < int(Leaf::SIZE); i += 64 / int(sizeof(uint16_t))) {
-                  __builtin_prefetch(e.wv + i, 1);
-                }
-              }
-            }
-            leaf = e.sdf, wleaf = e.w, dv = e.dv, wv = e.wv;
+            const LeafCache::Entry* e = &cache.At(leaf_key);
+            if (e->key != leaf_key) e = &cache.Fill(leaf_key, ijk, sdf_acc, w_acc);
+            leaf = e->sdf, wleaf = e->w, dv = e->dv, wv = e->wv;
+            leaf_unrecorded = true;
           };
           const auto update = [&](const openvdb::Coord& ijk, openvdb::Index off, double sdf) {
-            if (sdf < -trunc) return false;
+            if (sdf < -c.trunc) return false;
             if (!leaf) return true;  // carve band over unmapped space
             const bool on = leaf->isValueOn(off);
             // Most voxels of a band are on, so the select below predicts well as a branch
             // (selecting by arithmetic measured slower).
-            const float D = dv[off], W_stored = float(wv[off]) * w_step;
+            const float D = dv[off], W_stored = float(wv[off]) * c.w_step;
             const float W = on ? W_stored : 0.0f;
-            if (sdf <= trunc) {
+            if (sdf <= c.trunc) {
               // Held solid, measured well in front of the surface: erode, then average.
-              const bool erode = measured & (W > 0) & (D < 0) & (sdf > carve_inside);
-              const float W_old = erode ? std::max(0.0f, W * keep - erosion * w) : W;
-              n_carved += erode;
+              const bool erode = measured & (W > 0) & (D < 0) & (sdf > c.carve_inside);
+              const float W_old = erode ? std::max(0.0f, W * c.keep - c.erosion * w) : W;
+              eroded += erode;
               // Weighted running average, weight capped (Curless & Levoy 1996).
               const float d = static_cast<float>(sdf), w_new = W_old + w;
               const float avg = (W_old * D + w * d) / w_new;
@@ -400,25 +418,26 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               // and at least one (an observed voxel has a weight). The average above used
               // the old code's weight.
               const uint16_t code = static_cast<uint16_t>(
-                  std::max(1.0f, std::min(w_new * inv_w_step + 0.5f, max_code)));
+                  std::max(1.0f, std::min(w_new * c.inv_w_step + 0.5f, c.max_code)));
               dv[off] = W_old > 0 ? avg : d;
               wv[off] = code;
               leaf->setActiveState(off, true);
               wleaf->setActiveState(off, true);
-              ++n_surface;
+              ++surface;
             } else if (on && W > 0 && D <= 0) {
               // Free space through a voxel held solid: erode it.
-              const float w_left = W * keep - erosion * w;
+              const float w_left = W * c.keep - c.erosion * w;
               // Rounded to the step: one that rounds to nothing is gone.
               const uint16_t code =
-                  w_left > 0 ? static_cast<uint16_t>(std::min(w_left * inv_w_step + 0.5f, max_code))
-                             : uint16_t{0};
-              ++n_carved;
+                  w_left > 0
+                      ? static_cast<uint16_t>(std::min(w_left * c.inv_w_step + 0.5f, c.max_code))
+                      : uint16_t{0};
+              ++eroded;
               if (code == 0) {
-                dv[off] = ftrunc, wv[off] = 0;
+                dv[off] = c.ftrunc, wv[off] = 0;
                 leaf->setActiveState(off, false);
                 wleaf->setActiveState(off, false);
-                ++n_removed;
+                ++gone;
               } else {
                 wv[off] = code;
                 wleaf->setActiveState(off, true);
@@ -426,13 +445,17 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
             } else {
               return true;
             }
-            if (leaf_key != last && recent.Insert(last = leaf_key)) leaves.push_back(leaf_key);
+            if (leaf_unrecorded) {
+              leaf_unrecorded = false;
+              if (recent.Insert(leaf_key)) leaves.push_back(uint64_t{leaf_key});
+            }
             if (!wrote) first_written = ijk, wrote = true;
             last_written = ijk;
             return true;
           };
           TraverseVoxels(o, u, s0, seg.s_end, vs, c0, uv, enter, update);
-          if (wrote) bbox.expand(first_written), bbox.expand(last_written);
+          if (wrote) tile_bbox.expand(first_written), tile_bbox.expand(last_written);
+          n_surface += surface, n_carved += eroded, n_removed += gone;
         };
         march(ray.u, mapped ? seg.s_carve : seg.s_surface, ray.w, true);
         ++n_rays;
@@ -441,6 +464,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           ++n_rays;
         });
       }
+      touched_bbox.local().expand(tile_bbox);
       surface_updates += n_surface;
       total_rays += n_rays;
       carved += n_carved;
