@@ -43,13 +43,14 @@ class LeafCache {
   };
   LeafCache() : slots_(size_t{1} << kBits) {}
   Entry& At(uint64_t key) { return slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)]; }
-  /// Looks the leaf pair of `key` (voxel ijk in it) up in the trees into its slot. Out of
-  /// line: the march's loop calls it on a miss only, mostly a leaf's first visit.
+  /// Looks the leaf pair of `key` up in the trees into its slot. Out of line: the march's
+  /// loop calls it on a miss only, mostly a leaf's first visit. (It takes the key alone: a
+  /// coordinate passed by reference would be stored and reloaded on every leaf entered.)
   template <class SdfAccessor, class WeightAccessor>
-  [[gnu::noinline]] Entry& Fill(uint64_t key, const openvdb::Coord& ijk, SdfAccessor& sdf_acc,
-                                WeightAccessor& w_acc) {
+  [[gnu::noinline]] Entry& Fill(uint64_t key, SdfAccessor& sdf_acc, WeightAccessor& w_acc) {
     Entry& e = At(key);
     e.key = key;
+    const openvdb::Coord ijk = LeafOriginOfKey(key);
     e.sdf = sdf_acc.probeLeaf(ijk);
     e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
     e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
@@ -394,7 +395,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           const auto enter = [&](openvdb::Coord ijk) {
             leaf_key = LeafKey(ijk);
             const LeafCache::Entry* e = &cache.At(leaf_key);
-            if (e->key != leaf_key) e = &cache.Fill(leaf_key, ijk, sdf_acc, w_acc);
+            if (e->key != leaf_key) e = &cache.Fill(leaf_key, sdf_acc, w_acc);
             leaf = e->sdf, wleaf = e->w, dv = e->dv, wv = e->wv;
             leaf_unrecorded = true;
           };
