@@ -122,6 +122,31 @@ double Now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
+/// A resumed ingest's --registered-poses file cut back to the poses of the committed
+/// versions (`lines`, one per scan): the interrupted run may have written poses of scans
+/// that the resume integrates, and writes, again. The file is flushed before each commit,
+/// so it holds at least those lines unless it is another file.
+Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
+  std::ifstream in(path, std::ios::binary);
+  uint64_t n = 0, bytes = 0;
+  if (in) {
+    for (std::string line; n < lines && std::getline(in, line) && !in.eof(); ++n)
+      bytes += line.size() + 1;
+  }
+  if (n < lines)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "cannot resume --registered-poses " + path + ": it holds " +
+                         std::to_string(n) + " complete poses, the log's committed versions " +
+                         std::to_string(lines) +
+                         " (give the file of the interrupted run, or leave the option out; "
+                         "nothing was written)");
+  in.close();
+  std::error_code ec;
+  fs::resize_file(path, bytes, ec);
+  if (ec) return MakeError(ErrorCode::kIo, "cannot write " + path + ": " + ec.message());
+  return {};
+}
+
 /// The settings in which two versions' parameters (ParametersJson) differ, as "name:
 /// before -> now" (at most four), leaving out what is meant to change from version to
 /// version (the record range, completion, the registration's running state).
@@ -281,8 +306,10 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   // Versions written before the record range was kept resume after their data time.
   uint64_t resume_records = 0;
   double resume_after = -INFINITY;
-  json resume_registration;  // the registration's state after the last committed version
+  uint64_t committed_scans = 0;  // of this log, in its versions
+  json resume_registration;      // the registration's state after the last committed version
   for (const auto& v : *existing) {
+    committed_scans += v.pings;
     const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
     if (p.is_object() && p.value("log_complete", false)) {
       out.already_ingested = true;
@@ -374,6 +401,9 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     }
     if (!o.registered_poses_path.empty()) {
       const bool resuming = resume_records > 0 || std::isfinite(resume_after);
+      if (resuming) {
+        if (auto k = KeepFirstLines(o.registered_poses_path, committed_scans); !k) return k.error();
+      }
       registered_out.open(o.registered_poses_path, resuming ? std::ios::app : std::ios::trunc);
       if (!registered_out)
         return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
@@ -491,6 +521,9 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     const mapping::ChangeSet changes = volume.TakeChanges();
     auto rows = mapping::UpdateProducts(volume, changes, frame, **store);
     if (!rows) return rows.error();
+    // The version's poses reach the file before the version commits (a resume keeps them).
+    if (registered_out.is_open() && !registered_out.flush())
+      return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
     v.commit_time_s = Now();  // after the products: the time the version becomes visible
     auto c = (*store)->Commit(v, volume, changes, std::move(*rows));
     if (!c) return c.error();

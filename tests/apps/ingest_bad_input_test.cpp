@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <ogr_spatialref.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -100,14 +101,19 @@ class IngestBadInput : public ::testing::Test {
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   /// The second survey (SmallLogB) ingested with `args` into a copy of BaseStore(), killed
   /// between two of its versions after the `base` of the store and run again: the versions,
-  /// parameters included, are those of `ref` (the uninterrupted run).
-  void ExpectAResumeGivesTheReference(Reference& ref, size_t base,
-                                      const std::vector<std::string>& args,
-                                      const std::string& what) {
+  /// parameters included, are those of `ref` (the uninterrupted run), and so are the
+  /// registered poses written (--registered-poses) if `ref_poses` names those of `ref`.
+  void ExpectAResumeGivesTheReference(Reference& ref, size_t base, std::vector<std::string> args,
+                                      const std::string& what, const std::string& ref_poses = "") {
     const size_t k = base + (ref.versions().size() - base) / 2;
+    const std::string poses = Path("resumed.tum");
+    if (!ref_poses.empty()) args.insert(args.end(), {"--registered-poses", poses});
     const bool landed = KillAndResume(
         Path("store"), SmallLogB(), args, k,
-        [&](const std::string& store) { CopyStore(BaseStore(), store); },
+        [&](const std::string& store) {
+          CopyStore(BaseStore(), store);
+          fs::remove(poses);
+        },
         [&](const VersionList& seen) {
           return seen.size() > base && seen.size() < ref.versions().size();
         },
@@ -117,6 +123,14 @@ class IngestBadInput : public ::testing::Test {
           const auto got = StoreVersions(store);
           for (size_t i = 0; i < got.size() && i < ref.versions().size(); ++i)
             EXPECT_EQ(got[i].parameters, ref.versions()[i].parameters) << "v" << got[i].id;
+          // Each scan's pose once, in order: none lost to a buffer, none written twice.
+          if (!ref_poses.empty()) {
+            const std::string a = Slurp(poses), b = Slurp(ref_poses);
+            EXPECT_TRUE(!b.empty() && a == b)
+                << what << ": the registered poses differ from the uninterrupted run's ("
+                << std::count(a.begin(), a.end(), '\n') << " lines, "
+                << std::count(b.begin(), b.end(), '\n') << ")";
+          }
         });
     EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
   }
@@ -323,7 +337,8 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
   CopyStore(BaseStore(), Path("ref"));
   const size_t base = StoreVersions(Path("ref")).size();
   const auto r = Strata("ingest " + SmallLogB() + " --store " + Path("ref") +
-                        " --version-every 4 --register --register-causal");
+                        " --version-every 4 --register --register-causal --registered-poses " +
+                        Path("ref.tum"));
   ASSERT_EQ(r.exit_code, 0) << r.out;
   Reference ref(Path("ref"));
   ASSERT_GE(ref.versions().size(), base + 6);
@@ -336,7 +351,7 @@ TEST_F(IngestBadInput, AnIngestWithRegistrationResumesFromTheCorrectionItHadComm
   }
   ASSERT_TRUE(carried) << r.out;
   // The parameters too: the registration state of every version as in the reference.
-  ExpectAResumeGivesTheReference(ref, base, args, "registered ingest");
+  ExpectAResumeGivesTheReference(ref, base, args, "registered ingest", Path("ref.tum"));
 }
 
 TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterruptedRun) {
@@ -346,8 +361,8 @@ TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterrupte
   const std::vector<std::string> args = {"--version-every", "4", "--register"};
   CopyStore(BaseStore(), Path("ref"));
   const size_t base = StoreVersions(Path("ref")).size();
-  const auto r =
-      Strata("ingest " + SmallLogB() + " --store " + Path("ref") + " --version-every 4 --register");
+  const auto r = Strata("ingest " + SmallLogB() + " --store " + Path("ref") +
+                        " --version-every 4 --register --registered-poses " + Path("ref.tum"));
   ASSERT_EQ(r.exit_code, 0) << r.out;
   Reference ref(Path("ref"));
   ASSERT_GE(ref.versions().size(), base + 6);
@@ -357,7 +372,7 @@ TEST_F(IngestBadInput, ASmoothedRegistrationResumesToTheVersionsOfAnUninterrupte
   // Some window aligned (else the smoothing is not tested).
   EXPECT_EQ(r.out.find("registration: 0 windows"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find(" 0 aligned"), std::string::npos) << r.out;
-  ExpectAResumeGivesTheReference(ref, base, args, "smoothed registered ingest");
+  ExpectAResumeGivesTheReference(ref, base, args, "smoothed registered ingest", Path("ref.tum"));
 }
 
 TEST_F(IngestBadInput, PingsWithZeroAndAHundredThousandBeams) {
