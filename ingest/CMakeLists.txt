@@ -7,6 +7,7 @@ add_library(strata_ingest STATIC
   src/consistency.cpp
   src/evaluation.cpp
   src/ingest_log.cpp
+  src/ingest_log_parts.cpp
   src/localizer.cpp
   src/localizer_output.cpp
   src/pose_trajectory.cpp

@@ -1,0 +1,144 @@
+/// @file ingest_log_parts.cpp
+/// @brief The parts of IngestLog that stand alone (ingest_log_parts.h).
+#include "ingest_log_parts.h"
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <unordered_set>
+#include <vector>
+
+#include "strata/ingest/log_reader.h"
+#include "strata/ingest/scan_prep.h"
+
+namespace strata::ingest::detail {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+uint64_t ScanKey(const proto::LogRecord& r) {
+  return std::hash<std::string>{}(r.SerializeAsString());
+}
+
+/// The settings in which two versions' parameters (ParametersJson) differ, as "name:
+/// before -> now" (at most four), leaving out what is meant to change from version to
+/// version (the record range, completion, the registration's running state).
+std::string SettingsDiff(const json& before, const json& now) {
+  std::map<std::string, std::string> a, b;
+  const std::function<void(const json&, const std::string&, std::map<std::string, std::string>&)>
+      flatten = [&](const json& j, const std::string& prefix, auto& out) {
+        for (auto it = j.begin(); it != j.end(); ++it) {
+          const std::string key = prefix + it.key();
+          if (key == "log_complete" || key == "log_scan_records" || key == "registration_state")
+            continue;
+          if (it->is_object())
+            flatten(*it, key + ".", out);
+          else
+            out[key] = it->dump();
+        }
+      };
+  flatten(before, "", a);
+  flatten(now, "", b);
+  std::set<std::string> keys;
+  for (const auto& m : {&a, &b})
+    for (const auto& [key, value] : *m) keys.insert(key);
+  std::string diff;
+  int n = 0;
+  for (const std::string& key : keys) {
+    const auto ia = a.find(key), ib = b.find(key);
+    if (ia != a.end() && ib != b.end() && ia->second == ib->second) continue;
+    if (++n > 4) return diff + ", ...";
+    diff += (diff.empty() ? "" : ", ") + key + ": " + (ia != a.end() ? ia->second : "unset") +
+            " -> " + (ib != b.end() ? ib->second : "unset");
+  }
+  return diff;
+}
+
+/// A resumed ingest's --registered-poses file cut back to the poses of the committed
+/// versions (`lines`, one per scan): the interrupted run may have written poses of scans
+/// that the resume integrates, and writes, again. The file is flushed before each commit,
+/// so it holds at least those lines unless it is another file.
+Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
+  std::ifstream in(path, std::ios::binary);
+  uint64_t n = 0, bytes = 0;
+  if (in) {
+    for (std::string line; n < lines && std::getline(in, line) && !in.eof(); ++n)
+      bytes += line.size() + 1;
+  }
+  if (n < lines)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "cannot resume --registered-poses " + path + ": it holds " +
+                         std::to_string(n) + " complete poses, the log's committed versions " +
+                         std::to_string(lines) +
+                         " (give the file of the interrupted run, or leave the option out; "
+                         "nothing was written)");
+  in.close();
+  std::error_code ec;
+  fs::resize_file(path, bytes, ec);
+  if (ec) return MakeError(ErrorCode::kIo, "cannot write " + path + ": " + ec.message());
+  return {};
+}
+
+/// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
+/// scans, selected as the ingest pass selects them, aligned window by window by
+/// `registrar` to `map` and integrated into it (ray model) after; then the windows'
+/// corrections smoothed. `map` is the store's map before this log (a scratch copy).
+Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
+                                    const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
+                                    MapRegistrar& registrar,
+                                    const std::function<void(double)>& progress) {
+  ScanPreparer prep(header, o.prep);
+  auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!reader) return reader.error();
+  const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
+  // Aligned windows join the map in batches of batch_pings, as in a causal ingest; unlike
+  // it, with the ray model always (the map is only aligned to), and with no batch cut at
+  // version boundaries.
+  std::vector<PreparedScan> window, batch;
+  std::vector<Pose> poses;
+  const auto integrate = [&] {
+    std::vector<mapping::ScanView> views;
+    for (const auto& s : batch) views.push_back({s.origin_map, &s.points_map, o.weight});
+    map.IntegrateRays(views);
+    (void)map.TakeChanges();  // a scratch map: no versions
+    batch.clear();
+  };
+  const auto flush = [&] {
+    if (window.empty()) return;
+    registrar.Register(map, window, poses);
+    for (auto& s : window) batch.push_back(std::move(s));
+    window.clear();
+    poses.clear();
+    if (batch.size() >= o.batch_pings) integrate();
+  };
+  std::unordered_set<uint64_t> seen_scans;
+  proto::LogRecord r;
+  uint64_t n = 0;
+  while (true) {
+    auto next = (*reader)->Next(r);
+    if (!next) return next.error();
+    if (!*next) break;
+    if (progress && (++n & 4095) == 0 && file_bytes)
+      progress(double((*reader)->offset()) / file_bytes);
+    if (r.has_sound_speed_profile()) {
+      (void)prep.UseProfile(r.sound_speed_profile());
+      continue;
+    }
+    if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    if (!seen_scans.insert(ScanKey(r)).second) continue;
+    const auto pose = trajectory.At(r.t());
+    if (!pose) continue;
+    const Pose corrected = registrar.Corrected(*pose);
+    window.push_back(prep.Prepare(r, corrected));
+    poses.push_back(corrected);
+    if (window.size() >= o.registration.window_pings) flush();
+  }
+  flush();
+  const auto& windows = registrar.windows();
+  std::vector<double> t;
+  for (const auto& w : windows) t.push_back(w.t_s);
+  return CorrectionTrack(std::move(t), SmoothCorrections(windows));
+}
+
+}  // namespace strata::ingest::detail
