@@ -115,8 +115,6 @@ std::string SiteMismatch(const proto::LogHeader& h, const mapping::SiteSettings&
   return buf;
 }
 
-/// A scan record's identity for duplicate detection: a hash of all of it (a record with the
-/// timestamp of another but other contents is no duplicate).
 double Now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
@@ -321,12 +319,16 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
   }
   const auto ingest_progress = pass_progress(0.5);
-  char line[256];
+  // One line per scan, whole even for absurd coordinates (a resume counts the lines).
+  std::vector<char> line(256);
   const auto write_pose = [&](double t, const Pose& p) {
-    std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t, p.p_map.x(),
-                  p.p_map.y(), p.p_map.z(), p.q_map_body.x(), p.q_map_body.y(), p.q_map_body.z(),
-                  p.q_map_body.w());
-    registered_out << line;
+    const auto format = [&] {
+      return std::snprintf(line.data(), line.size(), "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t,
+                           p.p_map.x(), p.p_map.y(), p.p_map.z(), p.q_map_body.x(),
+                           p.q_map_body.y(), p.q_map_body.z(), p.q_map_body.w());
+    };
+    if (const int n = format(); n >= int(line.size())) line.resize(size_t(n) + 1), format();
+    registered_out << line.data();
   };
 
   // The ingest pass: prepare, integrate, commit.

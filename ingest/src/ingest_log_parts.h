@@ -17,7 +17,8 @@
 
 namespace strata::ingest::detail {
 
-/// A scan record's identity (a record logged twice is integrated once).
+/// A scan record's identity for duplicate detection: a hash of all of it (a record with the
+/// timestamp of another but other contents is no duplicate).
 uint64_t ScanKey(const proto::LogRecord& r);
 
 /// The settings in which two versions' parameters (ParametersJson) differ, as "name:
