@@ -12,3 +12,6 @@ target_link_libraries(store_bench PRIVATE strata::mapping strata_warnings)
 add_executable(ws_bench ws_bench.cpp)
 target_link_libraries(ws_bench PRIVATE Boost::headers Boost::system Threads::Threads
                                        nlohmann_json::nlohmann_json strata_warnings)
+# The march's traversal alone (BENCHMARKS.md, TSDF integration, session 14).
+add_executable(traverse_bench traverse_bench.cpp)
+target_link_libraries(traverse_bench PRIVATE OpenVDB::openvdb Eigen3::Eigen strata_warnings)
