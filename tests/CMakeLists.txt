@@ -17,6 +17,7 @@ endfunction()
 strata_test(ingest_test SOURCES ingest/crc32c_test.cpp ingest/log_test.cpp LIBS strata::log OpenSSL::Crypto)
 strata_test(ingest_sim_test SOURCES ingest/scan_prep_test.cpp ingest/consistency_test.cpp
   ingest/registration_test.cpp ingest/slam_test.cpp ingest/map_registration_test.cpp
+  ingest/ingest_resume_test.cpp
   LIBS strata::ingest strata::sim)
 strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp mapping/store_test.cpp
   mapping/products_store_test.cpp LIBS strata::mapping SQLite::SQLite3)
