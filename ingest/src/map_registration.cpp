@@ -210,7 +210,7 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     RegistrationWindow rw;
     rw.t_s = 0.5 * (scans.front().t_s + scans.back().t_s);
     rw.c_prior = rw.c_post = c_;
-    rw.P_prior = rw.P_post = P_;
+    rw.P_post = P_;
     rw.P_link = P_link;
     rw.restarted = restarted;
     windows_.push_back(rw);

@@ -198,11 +198,11 @@ TEST(MapRegistration, TheSmootherIsTheRtsPassOfTheWindows) {
   std::vector<RegistrationWindow> w(2);
   w[0].t_s = 10;
   w[0].c_prior = w[0].c_post = Eigen::Matrix<double, 6, 1>::Zero();
-  w[0].P_prior = w[0].P_post = w[0].P_link = a * Mat6::Identity();
+  w[0].P_post = w[0].P_link = a * Mat6::Identity();
   w[0].restarted = true;
   w[1].t_s = 20;
   w[1].c_prior = Eigen::Matrix<double, 6, 1>::Zero();
-  w[1].P_prior = w[1].P_link = (a + q) * Mat6::Identity();
+  w[1].P_link = (a + q) * Mat6::Identity();
   Eigen::Matrix<double, 6, 1> m;
   m << 0.001, -0.002, 0.003, 0.1, -0.2, 0.05;
   w[1].c_post = m;
@@ -252,11 +252,11 @@ TEST(MapRegistration, TheSmootherGivesTheLeastSquaresSolutionOfAllWindows) {
     if (k > 0) P += Q[k];
     w[k].t_s = 10.0 * k;
     w[k].c_prior = c;
-    w[k].P_prior = w[k].P_link = P;
+    w[k].P_link = P;  // no cap here: the prior
     w[k].restarted = k == 0;
-    const Mat6 Y = P.inverse() + H[k];
-    P = Y.inverse();
-    c = P * (w[k].P_prior.inverse() * c + b[k]);
+    const Mat6 prior = P;
+    P = (prior.inverse() + H[k]).inverse();
+    c = P * (prior.inverse() * c + b[k]);
     w[k].c_post = c;
     w[k].P_post = P;
   }

@@ -75,9 +75,9 @@ struct MapRegistrationStats {
 struct RegistrationWindow {
   double t_s = 0;  ///< the middle of the window (data time)
   Eigen::Matrix<double, 6, 1> c_prior, c_post;
-  Eigen::Matrix<double, 6, 6> P_prior, P_post;
-  /// The walk's prediction from the window before (P_prior unless the filter capped it
-  /// at the localization's covariance): the smoother's link.
+  Eigen::Matrix<double, 6, 6> P_post;
+  /// The prior's covariance by the walk from the window before (before the filter caps it
+  /// at the localization's): the smoother's link.
   Eigen::Matrix<double, 6, 6> P_link;
   bool restarted = false;  ///< a correction was forgotten: no link to the window before
 };
