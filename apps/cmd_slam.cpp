@@ -81,14 +81,9 @@ void RegisterSlamCommand(CLI::App& app) {
     std::ofstream f(a->out);  // before the run: a bad path fails fast
     if (!f) throw DataError("cannot write " + a->out);
     const auto r = Unwrap(ingest::CorrectDrift(a->log, poses, a->o));
-    char line[256];
     for (size_t i = 0; i < r.trajectory.size(); ++i) {
       const auto& p = r.trajectory.poses()[i];
-      const auto& q = p.q_map_body;
-      std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n",
-                    r.trajectory.times()[i], p.p_map.x(), p.p_map.y(), p.p_map.z(), q.x(), q.y(),
-                    q.z(), q.w());
-      f << line;
+      f << ingest::TumLine(r.trajectory.times()[i], p.p_map, p.q_map_body);
     }
     f.close();
     if (!f) throw DataError("cannot write " + a->out);

@@ -319,16 +319,9 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
   }
   const auto ingest_progress = pass_progress(0.5);
-  // One line per scan, whole even for absurd coordinates (a resume counts the lines).
-  std::vector<char> line(256);
+  // One whole line per scan (a resume counts the lines).
   const auto write_pose = [&](double t, const Pose& p) {
-    const auto format = [&] {
-      return std::snprintf(line.data(), line.size(), "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t,
-                           p.p_map.x(), p.p_map.y(), p.p_map.z(), p.q_map_body.x(),
-                           p.q_map_body.y(), p.q_map_body.z(), p.q_map_body.w());
-    };
-    if (const int n = format(); n >= int(line.size())) line.resize(size_t(n) + 1), format();
-    registered_out << line.data();
+    registered_out << TumLine(t, p.p_map, p.q_map_body);
   };
 
   // The ingest pass: prepare, integrate, commit.

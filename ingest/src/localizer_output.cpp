@@ -50,10 +50,7 @@ Result<void> WritePosesTum(const std::vector<PoseWithCov>& poses, const std::str
   }
   char line[1024];
   for (const PoseWithCov& p : poses) {
-    const auto& q = p.pose.q_map_body;
-    std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.t,
-                  p.pose.p_map.x(), p.pose.p_map.y(), p.pose.p_map.z(), q.x(), q.y(), q.z(), q.w());
-    tum << line;
+    tum << TumLine(p.t, p.pose.p_map, p.pose.q_map_body);
     if (cov.is_open()) {
       // to_chars: the sidecar has 36 numbers a line; printf would dominate the run.
       char* w = line + std::snprintf(line, sizeof line, "{\"t\":%.6f,\"cov\":[", p.t);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -16,6 +17,20 @@ PoseTrajectory::PoseTrajectory(std::vector<double> t_s, std::vector<Pose> poses)
     if (!(t_[i] > t_[i - 1]))
       throw std::invalid_argument("trajectory: times not increasing at " + std::to_string(i));
   }
+}
+
+std::string TumLine(double t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
+  const auto format = [&](char* out, size_t size) {
+    return std::snprintf(out, size, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t, p.x(), p.y(),
+                         p.z(), q.x(), q.y(), q.z(), q.w());
+  };
+  char buf[256];
+  const int n = format(buf, sizeof buf);
+  if (n < 0) return {};
+  if (size_t(n) < sizeof buf) return std::string(buf, size_t(n));
+  std::string line(size_t(n), '\0');  // absurd numbers: a longer line, still whole
+  format(line.data(), line.size() + 1);
+  return line;
 }
 
 Result<PoseTrajectory> PoseTrajectory::ReadTum(const std::string& path) {

@@ -1,5 +1,7 @@
 #include "strata/sim/truth_io.h"
 
+#include "strata/ingest/pose_trajectory.h"
+
 #include <gdal_priv.h>
 #include <ogr_spatialref.h>
 #include <GeographicLib/UTMUPS.hpp>
@@ -46,8 +48,7 @@ TumWriter::~TumWriter() {
   if (f_) std::fclose(f_);
 }
 void TumWriter::Write(double t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
-  std::fprintf(f_, "%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t, p.x(), p.y(), p.z(), q.x(),
-               q.y(), q.z(), q.w());
+  std::fputs(ingest::TumLine(t, p, q).c_str(), f_);
 }
 Result<void> TumWriter::Close() {
   const bool ok = std::fclose(f_) == 0;

@@ -1,8 +1,9 @@
 // The resume helpers of IngestLog (ingest/src/ingest_log_parts.h): the --registered-poses
-// file cut back to the committed versions' poses.
+// file cut back to the committed versions' poses, and the TUM line every pose writer writes.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -56,6 +57,28 @@ TEST_F(KeepFirstLinesTest, AFileWithFewerPosesIsRefusedAndLeftAsItIs) {
   ASSERT_FALSE(missing.ok());
   EXPECT_NE(missing.error().message.find("holds 0 complete poses"), std::string::npos);
   EXPECT_FALSE(fs::exists(path_.string() + ".none"));
+}
+
+TEST(TumLine, IsOneWholeLineThatReadTumReadsBack) {
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()));
+  const std::string line = TumLine(12.5, Eigen::Vector3d(1.25, -2.5, 30.125), q);
+  EXPECT_EQ(line.substr(0, 31), "12.500000 1.250000 -2.500000 30");
+  EXPECT_EQ(std::count(line.begin(), line.end(), '\n'), 1);
+  EXPECT_EQ(line.back(), '\n');
+  // Absurd coordinates (a corrupt trajectory) still give one whole line: a resume of
+  // --registered-poses counts them.
+  const std::string huge = TumLine(1.0, Eigen::Vector3d(1e300, -1e300, 1e300), q);
+  EXPECT_GT(huge.size(), 900u);
+  EXPECT_EQ(std::count(huge.begin(), huge.end(), '\n'), 1);
+  EXPECT_EQ(huge.back(), '\n');
+  const fs::path path = fs::temp_directory_path() / ("strata-tum-" + std::to_string(getpid()));
+  std::ofstream(path) << line << TumLine(13.5, Eigen::Vector3d(2, 0, 0), q);
+  const auto t = PoseTrajectory::ReadTum(path.string());
+  fs::remove(path);
+  ASSERT_TRUE(t.ok()) << t.error().message;
+  ASSERT_EQ(t->size(), 2u);
+  EXPECT_NEAR((t->poses()[0].p_map - Eigen::Vector3d(1.25, -2.5, 30.125)).norm(), 0, 1e-9);
+  EXPECT_NEAR(t->poses()[0].q_map_body.angularDistance(q), 0, 1e-8);
 }
 
 }  // namespace

@@ -18,6 +18,11 @@ struct Pose {
   Eigen::Quaterniond q_map_body = Eigen::Quaterniond::Identity();
 };
 
+/// One line of a TUM trajectory file, `t x y z qx qy qz qw` and a newline (6 decimals for
+/// the time and position, 9 for the quaternion), whole whatever the numbers: what ReadTum
+/// reads, and what every writer of poses writes.
+std::string TumLine(double t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q);
+
 /// Poses sorted by time. Immutable after construction; thread-safe.
 class PoseTrajectory {
  public:
