@@ -40,6 +40,7 @@ class LeafCache {
     WeightLeaf* w = nullptr;
     float* dv = nullptr;
     uint16_t* wv = nullptr;
+    bool recorded = false;  // in the thread's list of leaves written (since the fill)
   };
   LeafCache() : slots_(size_t{1} << kBits) {}
   Entry& At(uint64_t key) { return slots_[(key * 0x9E3779B97F4A7C15ull) >> (64 - kBits)]; }
@@ -50,6 +51,7 @@ class LeafCache {
   [[gnu::noinline]] Entry& Fill(uint64_t key, SdfAccessor& sdf_acc, WeightAccessor& w_acc) {
     Entry& e = At(key);
     e.key = key;
+    e.recorded = false;
     const openvdb::Coord ijk = LeafOriginOfKey(key);
     e.sdf = sdf_acc.probeLeaf(ijk);
     e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
@@ -133,8 +135,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     return stats;
   }
   std::vector<Ray> rays(first_ray.back());
-  const auto tile = [&](double x) {
-    return static_cast<int>(std::floor((x / vs + 0.5) / (Leaf::DIM * tile_leaves)));
+  const double inv_vs = 1.0 / vs, inv_tile = 1.0 / (Leaf::DIM * tile_leaves);
+  const auto tile = [=](double x) {
+    return static_cast<int>(std::floor((x * inv_vs + 0.5) * inv_tile));
   };
   // Beam model: sub-rays on a square lattice of one voxel spacing across the beam at the
   // range, out to the -3 dB footprint radius r tan(half width), weighted by the Gaussian
@@ -188,21 +191,23 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       const ScanView& scan = scans[i];
       if (!scan.points_map) continue;
       const float half_width = static_cast<float>(0.5 * std::clamp(scan.beam_width_rad, 0.0, 0.5));
+      // Points (and origins) beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m)
+      // are not mapped: their tile and key would wrap.
+      const double max_abs = (double(Leaf::DIM) * (1 << 20) - 64) * vs;
+      const bool origin_ok = scan.origin_map.cwiseAbs().maxCoeff() < max_abs;
       Ray* out = rays.data() + first_ray[i];
       for (const auto& pf : *scan.points_map) {
         Ray& ray = *out++;
         const Eigen::Vector3d p = pf.cast<double>();
         const double r = (p - scan.origin_map).norm();
-        // Points beyond the leaf keys' range (+-2^20 leaves, 840 km at 0.1 m) are not
-        // mapped: their tile and key would wrap.
-        constexpr double kMaxVoxels = double(Leaf::DIM) * (1 << 20) - 64;
-        if (!p.allFinite() || !(r > vs) || !((p / vs).cwiseAbs().maxCoeff() < kMaxVoxels) ||
-            !((scan.origin_map / vs).cwiseAbs().maxCoeff() < kMaxVoxels)) {
+        if (!origin_ok || !p.allFinite() || !(r > vs) || !(p.cwiseAbs().maxCoeff() < max_abs)) {
           ray.tx = kNoTile;
           continue;
         }
-        ray = {(p - scan.origin_map) / r, r, scan.weight, half_width, tile(p.x()), tile(p.y()),
-               static_cast<uint32_t>(i)};
+        // One division per ray (there are millions).
+        ray = {
+            (p - scan.origin_map) * (1.0 / r), r, scan.weight, half_width, tile(p.x()), tile(p.y()),
+            static_cast<uint32_t>(i)};
         ++valid;
         const Segment seg = segment(ray);
         const Eigen::Vector3d& o = scan.origin_map;
@@ -341,7 +346,6 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
                             max_weight_code_};
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
-  tbb::enumerable_thread_specific<RecentKeys> touched_recent;
   tbb::enumerable_thread_specific<LeafCache> leaf_cache;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
   for (int color = 0; color < 9; ++color) {
@@ -355,11 +359,12 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       auto sdf_acc = sdf_->getAccessor();
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
-      auto& recent = touched_recent.local();
       auto& cache = leaf_cache.local();
       openvdb::CoordBBox tile_bbox;
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
       for (size_t k = tile.begin; k < tile.end; ++k) {
+        // The rays of a tile are scattered over the batch: ask for one a few rays ahead.
+        if (k + 8 < tile.end) __builtin_prefetch(&rays[order[k + 8]]);
         const Ray& ray = rays[order[k]];
         const Eigen::Vector3d& o = scans[ray.scan].origin_map;
         const Segment seg = segment(ray);
@@ -385,19 +390,20 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           WeightLeaf* wleaf = nullptr;
           float* dv = nullptr;  // their values, written in place
           uint16_t* wv = nullptr;
-          uint64_t leaf_key = 0;
-          bool leaf_unrecorded = false;  // written here, not yet in the touched list
+          LeafCache::Entry* entry = nullptr;
+          bool leaf_unrecorded = false;  // not yet in the list of leaves written
           // A ray's voxels are monotone along each axis, so the bounding box of those it
           // wrote is that of the first and the last.
           openvdb::Coord first_written, last_written;
           bool wrote = false;
           uint64_t surface = 0, eroded = 0, gone = 0;
           const auto enter = [&](openvdb::Coord ijk) {
-            leaf_key = LeafKey(ijk);
-            const LeafCache::Entry* e = &cache.At(leaf_key);
-            if (e->key != leaf_key) e = &cache.Fill(leaf_key, sdf_acc, w_acc);
+            const uint64_t key = LeafKey(ijk);
+            LeafCache::Entry* e = &cache.At(key);
+            if (e->key != key) e = &cache.Fill(key, sdf_acc, w_acc);
             leaf = e->sdf, wleaf = e->w, dv = e->dv, wv = e->wv;
-            leaf_unrecorded = true;
+            entry = e;
+            leaf_unrecorded = !e->recorded;
           };
           const auto update = [&](const openvdb::Coord& ijk, openvdb::Index off, double sdf) {
             if (sdf < -c.trunc) return false;
@@ -447,8 +453,11 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
               return true;
             }
             if (leaf_unrecorded) {
+              // Once per leaf and thread, unless the cache lost it in between (a
+              // repeat is harmless: the list is sorted and made unique below).
               leaf_unrecorded = false;
-              if (recent.Insert(leaf_key)) leaves.push_back(uint64_t{leaf_key});
+              entry->recorded = true;
+              leaves.push_back(entry->key);
             }
             if (!wrote) first_written = ijk, wrote = true;
             last_written = ijk;

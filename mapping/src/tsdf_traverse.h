@@ -67,24 +67,24 @@ struct DdaStart {
   openvdb::Coord ijk;
   int step[3];
   double t_max[3], t_delta[3];
-  DdaStart(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double vs, double shift) {
-    const Eigen::Vector3d q0 = (o + s0 * u) / vs + Eigen::Vector3d::Constant(shift);
-    ijk = openvdb::Coord(static_cast<int>(std::floor(q0.x())), static_cast<int>(std::floor(q0.y())),
-                         static_cast<int>(std::floor(q0.z())));
+  // Four divisions, independent of each other (the set-up's divisions in a chain were
+  // most of its time, and it runs two or three times per ray).
+  [[gnu::always_inline]] DdaStart(const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0,
+                                  double vs, double shift) {
+    const double inv_vs = 1.0 / vs;
+    const double q[3] = {(o.x() + s0 * u.x()) * inv_vs + shift,
+                         (o.y() + s0 * u.y()) * inv_vs + shift,
+                         (o.z() + s0 * u.z()) * inv_vs + shift};
+    const double d[3] = {vs / u.x(), vs / u.y(), vs / u.z()};  // +-inf where u is 0
     for (int a = 0; a < 3; ++a) {
-      if (u[a] > 0) {
-        step[a] = 1;
-        t_max[a] = s0 + (ijk[a] + 1 - q0[a]) * vs / u[a];
-        t_delta[a] = vs / u[a];
-      } else if (u[a] < 0) {
-        step[a] = -1;
-        t_max[a] = s0 + (ijk[a] - q0[a]) * vs / u[a];
-        t_delta[a] = -vs / u[a];
-      } else {
-        step[a] = 0;
-        t_max[a] = INFINITY;
-        t_delta[a] = INFINITY;
-      }
+      const double f = std::floor(q[a]);
+      ijk[a] = static_cast<int>(f);
+      const bool pos = u[a] > 0, neg = u[a] < 0;
+      step[a] = int(pos) - int(neg);
+      // The ray parameter of the first boundary: that above the cell going up, below it
+      // going down; none along an axis the ray does not move on.
+      t_max[a] = pos | neg ? s0 + (f + double(pos) - q[a]) * d[a] : INFINITY;
+      t_delta[a] = pos | neg ? std::abs(d[a]) : INFINITY;
     }
   }
 };
