@@ -84,6 +84,26 @@ Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
 /// scans, selected as the ingest pass selects them, aligned window by window by
 /// `registrar` to `map` and integrated into it (ray model) after; then the windows'
 /// corrections smoothed. `map` is the store's map before this log (a scratch copy).
+Result<void> ForEachScanRecord(
+    LogReader& reader, ScanPreparer& prep, const std::function<void(double)>& progress,
+    uint64_t file_bytes, const std::function<Result<void>(const proto::LogRecord&)>& on_scan) {
+  proto::LogRecord r;
+  uint64_t n = 0;
+  while (true) {
+    auto next = reader.Next(r);
+    if (!next) return next.error();
+    if (!*next) return {};
+    if (progress && (++n & 4095) == 0 && file_bytes)
+      progress(double(reader.offset()) / double(file_bytes));
+    if (r.has_sound_speed_profile()) {
+      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
+      continue;
+    }
+    if (!r.has_multibeam() && !r.has_range_scan()) continue;
+    if (auto s = on_scan(r); !s) return s.error();
+  }
+}
+
 Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
                                     const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
                                     MapRegistrar& registrar,
@@ -113,27 +133,18 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
     if (batch.size() >= o.batch_pings) integrate();
   };
   std::unordered_set<uint64_t> seen_scans;
-  proto::LogRecord r;
-  uint64_t n = 0;
-  while (true) {
-    auto next = (*reader)->Next(r);
-    if (!next) return next.error();
-    if (!*next) break;
-    if (progress && (++n & 4095) == 0 && file_bytes)
-      progress(double((*reader)->offset()) / file_bytes);
-    if (r.has_sound_speed_profile()) {
-      (void)prep.UseProfile(r.sound_speed_profile());
-      continue;
-    }
-    if (!r.has_multibeam() && !r.has_range_scan()) continue;
-    if (!seen_scans.insert(ScanKey(r)).second) continue;
-    const auto pose = trajectory.At(r.t());
-    if (!pose) continue;
-    const Pose corrected = registrar.Corrected(*pose);
-    window.push_back(prep.Prepare(r, corrected));
-    poses.push_back(corrected);
-    if (window.size() >= o.registration.window_pings) flush();
-  }
+  const auto read = ForEachScanRecord(**reader, prep, progress, file_bytes,
+                                      [&](const proto::LogRecord& r) -> Result<void> {
+                                        if (!seen_scans.insert(ScanKey(r)).second) return {};
+                                        const auto pose = trajectory.At(r.t());
+                                        if (!pose) return {};
+                                        const Pose corrected = registrar.Corrected(*pose);
+                                        window.push_back(prep.Prepare(r, corrected));
+                                        poses.push_back(corrected);
+                                        if (window.size() >= o.registration.window_pings) flush();
+                                        return {};
+                                      });
+  if (!read) return read.error();
   flush();
   const auto& windows = registrar.windows();
   std::vector<double> t;
