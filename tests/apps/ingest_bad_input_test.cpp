@@ -88,14 +88,8 @@ Counts Parse(const std::string& out) {
   return c;
 }
 
-class IngestBadInput : public ::testing::Test {
+class IngestBadInput : public PerTestDir {
  protected:
-  void SetUp() override {
-    dir_ = TempDir(std::string("bad-ingest-") +
-                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   /// `strata ingest LOG --store STORE --poses TRUTH EXTRA`.
   static strata::testing::Run Ingest(const std::string& log, const std::string& store,
                                      const std::string& extra = "") {
@@ -125,7 +119,6 @@ class IngestBadInput : public ::testing::Test {
     }
     return true;
   }
-  fs::path dir_;
 };
 
 TEST_F(IngestBadInput, NanInfNegativeAndZeroRangesAreDroppedAndCounted) {

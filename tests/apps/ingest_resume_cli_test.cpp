@@ -16,14 +16,8 @@ namespace {
 namespace fs = std::filesystem;
 using namespace strata::testing;
 
-class IngestResume : public ::testing::Test {
+class IngestResume : public PerTestDir {
  protected:
-  void SetUp() override {
-    dir_ = TempDir(std::string("ingest-resume-") +
-                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   /// The second survey (SmallLogB) ingested with `args` into a copy of BaseStore(), killed
   /// between two of its versions after the `base` of the store and run again: the versions,
   /// parameters included, are those of `ref` (the uninterrupted run), and so are the
@@ -59,7 +53,6 @@ class IngestResume : public ::testing::Test {
         });
     EXPECT_TRUE(landed) << "no kill landed between the versions of the second survey";
   }
-  fs::path dir_;
 };
 
 TEST_F(IngestResume, AnIngestWithRegistrationResumesFromTheCorrectionItHadCommitted) {

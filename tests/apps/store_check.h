@@ -82,6 +82,19 @@ inline fs::path TempDir(const std::string& name) {
   return d;
 }
 
+/// A fixture with a fresh directory for each test (TempDir of the suite's and the test's
+/// names), removed after it.
+class PerTestDir : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = TempDir(std::string(info->test_suite_name()) + "-" + info->name());
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  fs::path dir_;
+};
+
 inline std::string Slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::stringstream ss;
