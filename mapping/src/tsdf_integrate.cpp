@@ -89,7 +89,9 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     }
     return stats;
   }
-  std::vector<Ray> rays(first_ray.back());
+  // Not zeroed first (a batch's rays are some MB, and every slot is written below).
+  const size_t n_rays = first_ray.back();
+  const std::unique_ptr<Ray[]> rays(new Ray[n_rays]);
   const double inv_vs = 1.0 / vs, inv_tile = 1.0 / (Leaf::DIM * tile_leaves);
   const auto tile = [=](double x) {
     return static_cast<int>(std::floor((x * inv_vs + 0.5) * inv_tile));
@@ -150,7 +152,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       // are not mapped: their tile and key would wrap.
       const double max_abs = (double(Leaf::DIM) * (1 << 20) - 64) * vs;
       const bool origin_ok = scan.origin_map.cwiseAbs().maxCoeff() < max_abs;
-      Ray* out = rays.data() + first_ray[i];
+      Ray* out = rays.get() + first_ray[i];
       for (const auto& pf : *scan.points_map) {
         Ray& ray = *out++;
         const Eigen::Vector3d p = pf.cast<double>();
@@ -190,13 +192,13 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   // order they first appear, then counted and the rays placed. A batch has some hundreds
   // of tiles and neighbouring rays mostly share one, so the map is rarely asked.
   const auto make_order = [&] {
-    std::vector<uint32_t> tile_of(rays.size());
+    std::vector<uint32_t> tile_of(n_rays);
     std::unordered_map<uint64_t, uint32_t> index;
     std::vector<size_t> count;
     uint64_t last_key = 0;
     uint32_t last = 0;
     bool have_last = false;  // every key is possible (tile (-1, -1) is all ones)
-    for (size_t i = 0; i < rays.size(); ++i) {
+    for (size_t i = 0; i < n_rays; ++i) {
       const Ray& ray = rays[i];
       if (ray.tx == kNoTile) continue;
       const uint64_t key =
@@ -219,7 +221,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       begin += count[t];
     }
     order.resize(valid_rays);
-    for (size_t i = 0; i < rays.size(); ++i) {
+    for (size_t i = 0; i < n_rays; ++i) {
       if (rays[i].tx != kNoTile) order[tiles[tile_of[i]].end++] = static_cast<uint32_t>(i);
     }
   };
