@@ -412,42 +412,42 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader) return reader.error();
   std::unordered_set<uint64_t> seen_scans;
-  const auto read = ForEachScanRecord(
-      **reader, prep, ingest_progress, file_bytes, [&](const proto::LogRecord& r) -> Result<void> {
-        const uint64_t record = scan_records++;
-        if (!seen_scans.insert(ScanKey(r)).second) {
-          ++out.duplicates;  // logged twice: integrated once
-          return {};
-        }
-        if (record < resume_records || r.t() <= resume_after) return {};  // in a committed version
-        if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
-          if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
-        }
-        const auto pose = trajectory.At(r.t());
-        if (!pose) {
-          prep.CountNoPose(r);
-          return {};
-        }
-        if (registrar) {
-          const Pose corrected = registrar->Corrected(*pose);
-          window.push_back(prep.Prepare(r, corrected));
-          window_poses.push_back(corrected);
-          if (window.size() >= o.registration.window_pings) flush_window();
-        } else if (smoothed) {
-          const Pose corrected = track.Corrected(*pose, r.t());
-          batch.push_back(prep.Prepare(r, corrected));
-          if (registered_out.is_open()) write_pose(r.t(), corrected);
-        } else {
-          batch.push_back(prep.Prepare(r, *pose));
-        }
-        ++out.scans;
-        ++v_scans;
-        if (std::isnan(v_t0)) v_t0 = v_tmin = v_tmax = r.t();  // v_t0 opens the version
-        v_tmin = std::min(v_tmin, r.t());  // a ping logged late stays inside the data time
-        v_tmax = std::max(v_tmax, r.t());
-        if (batch.size() >= o.batch_pings) integrate();
-        return {};
-      });
+  const auto on_scan = [&](const proto::LogRecord& r) -> Result<void> {
+    const uint64_t record = scan_records++;
+    if (!seen_scans.insert(ScanKey(r)).second) {
+      ++out.duplicates;  // logged twice: integrated once
+      return {};
+    }
+    if (record < resume_records || r.t() <= resume_after) return {};  // in a committed version
+    if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
+      if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
+    }
+    const auto pose = trajectory.At(r.t());
+    if (!pose) {
+      prep.CountNoPose(r);
+      return {};
+    }
+    if (registrar) {
+      const Pose corrected = registrar->Corrected(*pose);
+      window.push_back(prep.Prepare(r, corrected));
+      window_poses.push_back(corrected);
+      if (window.size() >= o.registration.window_pings) flush_window();
+    } else if (smoothed) {
+      const Pose corrected = track.Corrected(*pose, r.t());
+      batch.push_back(prep.Prepare(r, corrected));
+      if (registered_out.is_open()) write_pose(r.t(), corrected);
+    } else {
+      batch.push_back(prep.Prepare(r, *pose));
+    }
+    ++out.scans;
+    ++v_scans;
+    if (std::isnan(v_t0)) v_t0 = v_tmin = v_tmax = r.t();  // v_t0 opens the version
+    v_tmin = std::min(v_tmin, r.t());  // a ping logged late stays inside the data time
+    v_tmax = std::max(v_tmax, r.t());
+    if (batch.size() >= o.batch_pings) integrate();
+    return {};
+  };
+  const auto read = ForEachScanRecord(**reader, prep, ingest_progress, file_bytes, on_scan);
   if (!read) return read.error();
   if (auto c = commit(true, scan_records); !c) return c.error();
   out.resumed = resume_records > 0 || std::isfinite(resume_after);

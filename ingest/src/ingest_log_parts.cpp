@@ -80,10 +80,6 @@ Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
   return {};
 }
 
-/// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
-/// scans, selected as the ingest pass selects them, aligned window by window by
-/// `registrar` to `map` and integrated into it (ray model) after; then the windows'
-/// corrections smoothed. `map` is the store's map before this log (a scratch copy).
 Result<void> ForEachScanRecord(
     LogReader& reader, ScanPreparer& prep, const std::function<void(double)>& progress,
     uint64_t file_bytes, const std::function<Result<void>(const proto::LogRecord&)>& on_scan) {
@@ -104,6 +100,10 @@ Result<void> ForEachScanRecord(
   }
 }
 
+/// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
+/// scans, selected as the ingest pass selects them, aligned window by window by
+/// `registrar` to `map` and integrated into it (ray model) after; then the windows'
+/// corrections smoothed. `map` is the store's map before this log (a scratch copy).
 Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
                                     const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
                                     MapRegistrar& registrar,
@@ -133,17 +133,17 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
     if (batch.size() >= o.batch_pings) integrate();
   };
   std::unordered_set<uint64_t> seen_scans;
-  const auto read = ForEachScanRecord(**reader, prep, progress, file_bytes,
-                                      [&](const proto::LogRecord& r) -> Result<void> {
-                                        if (!seen_scans.insert(ScanKey(r)).second) return {};
-                                        const auto pose = trajectory.At(r.t());
-                                        if (!pose) return {};
-                                        const Pose corrected = registrar.Corrected(*pose);
-                                        window.push_back(prep.Prepare(r, corrected));
-                                        poses.push_back(corrected);
-                                        if (window.size() >= o.registration.window_pings) flush();
-                                        return {};
-                                      });
+  const auto on_scan = [&](const proto::LogRecord& r) -> Result<void> {
+    if (!seen_scans.insert(ScanKey(r)).second) return {};
+    const auto pose = trajectory.At(r.t());
+    if (!pose) return {};
+    const Pose corrected = registrar.Corrected(*pose);
+    window.push_back(prep.Prepare(r, corrected));
+    poses.push_back(corrected);
+    if (window.size() >= o.registration.window_pings) flush();
+    return {};
+  };
+  const auto read = ForEachScanRecord(**reader, prep, progress, file_bytes, on_scan);
   if (!read) return read.error();
   flush();
   const auto& windows = registrar.windows();
