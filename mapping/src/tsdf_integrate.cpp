@@ -17,17 +17,20 @@
 #include "strata/mapping/tsdf_volume.h"
 #include "tsdf_leaf_cache.h"
 #include "tsdf_traverse.h"
+#include "tsdf_traverse_lanes.h"
 
 namespace strata::mapping {
 namespace {
 
+using detail::LaneSegment;
+using detail::LaneStep;
 using detail::LeafCache;
 using detail::LeafCoordToOrigin;
 using detail::LeafKey;
 using detail::LeafOriginOfKey;
 using detail::RecentKeys;
 using detail::Traverse;
-using detail::TraverseVoxels;
+using detail::TraverseLanes;
 using detail::WeightLeaf;
 using Leaf = detail::Leaf;
 
@@ -304,6 +307,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
   tbb::enumerable_thread_specific<LeafCache> leaf_cache;
+  tbb::enumerable_thread_specific<detail::LaneVoxels> lane_voxels;
   tbb::enumerable_thread_specific<openvdb::CoordBBox> touched_bbox;
   for (int color = 0; color < 9; ++color) {
     std::vector<size_t> mine;
@@ -319,6 +323,114 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       auto& cache = leaf_cache.local();
       openvdb::CoordBBox tile_bbox;
       uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
+      // The march: segments are queued four at a time and traversed together
+      // (TraverseLanes), then each one's voxels are updated in turn, in queue order.
+      struct Pending {
+        LaneSegment seg;
+        float w;
+        bool measured;  // the ray's own measurement (not a beam's sub-ray): erodes
+      };
+      std::array<Pending, 4> pending;
+      int n_pending = 0;
+      auto& voxels = lane_voxels.local();
+      // Updates the voxels of lane l of `voxels`, a segment of weight w. The loop is kept
+      // small (it runs per voxel): the leaf's values and masks are used directly, and what
+      // is done per leaf (the lookup, recording it as written) is done on entering it.
+      const auto apply = [&](int l, float w, bool measured) {
+        const int n = voxels.count[l];
+        const LaneStep* st = voxels.steps.data();
+        float* dv = nullptr;
+        uint16_t* wv = nullptr;
+        uint64_t *sm = nullptr, *wm = nullptr;
+        LeafCache::Entry* entry = nullptr;
+        bool wrote_leaf = false;
+        // A ray's voxels are monotone along each axis, so the bounding box of those it
+        // wrote is that of the first and the last.
+        int first = -1, last = -1;
+        uint64_t surface = 0, eroded = 0, gone = 0;
+        const float ew = c.erosion * w;
+        // Once per leaf and thread, unless the cache lost it in between (a repeat is
+        // harmless: the list is sorted and made unique below).
+        const auto record = [&] {
+          if (wrote_leaf && !entry->recorded) entry->recorded = true, leaves.push_back(entry->key);
+        };
+        for (int k = 0; k < n; ++k) {
+          const int32_t packed = st[k].offset[l];
+          if (packed < 0) {  // enters a leaf
+            if (entry) record();
+            const uint64_t key = LeafKey(openvdb::Coord(st[k].x[l], st[k].y[l], st[k].z[l]));
+            LeafCache::Entry* e = &cache.At(key);
+            if (e->key != key) e = &cache.Fill(key, sdf_acc, w_acc);
+            entry = e, dv = e->dv, wv = e->wv, sm = e->sm, wm = e->wm;
+            wrote_leaf = false;
+          }
+          if (!dv) continue;  // carve band over unmapped space
+          const unsigned off = static_cast<unsigned>(packed) & (Leaf::SIZE - 1);
+          const double sdf = st[k].v[l];
+          const unsigned word = off >> 6;
+          const uint64_t bit = uint64_t{1} << (off & 63);
+          const bool on = (sm[word] & bit) != 0;
+          // Most voxels of a band are on, so the select below predicts well as a branch
+          // (selecting by arithmetic measured slower).
+          const float D = dv[off], W_stored = float(wv[off]) * c.w_step;
+          const float W = on ? W_stored : 0.0f;
+          if (sdf <= c.trunc) {
+            // Held solid, measured well in front of the surface: erode, then average.
+            const bool erode = measured & (W > 0) & (D < 0) & (sdf > c.carve_inside);
+            const float W_old = erode ? std::max(0.0f, W * c.keep - ew) : W;
+            eroded += erode;
+            // Weighted running average, weight capped (Curless & Levoy 1996).
+            const float d = static_cast<float>(sdf), w_new = W_old + w;
+            const float avg = (W_old * D + w * d) / w_new;
+            // The code of the new weight: to the nearest step, capped at w_max's code,
+            // and at least one (an observed voxel has a weight). The average above used
+            // the old code's weight.
+            const uint16_t code = static_cast<uint16_t>(
+                std::max(1.0f, std::min(w_new * c.inv_w_step + 0.5f, c.max_code)));
+            dv[off] = W_old > 0 ? avg : d;
+            wv[off] = code;
+            sm[word] |= bit, wm[word] |= bit;
+            ++surface;
+          } else if (on && W > 0 && D <= 0) {
+            // Free space through a voxel held solid: erode it.
+            const float w_left = W * c.keep - ew;
+            // Rounded to the step: one that rounds to nothing is gone.
+            const uint16_t code =
+                w_left > 0
+                    ? static_cast<uint16_t>(std::min(w_left * c.inv_w_step + 0.5f, c.max_code))
+                    : uint16_t{0};
+            ++eroded;
+            if (code == 0) {
+              dv[off] = c.ftrunc, wv[off] = 0;
+              sm[word] &= ~bit, wm[word] &= ~bit;
+              ++gone;
+            } else {
+              wv[off] = code;
+              wm[word] |= bit;
+            }
+          } else {
+            continue;
+          }
+          wrote_leaf = true;
+          first = first < 0 ? k : first;
+          last = k;
+        }
+        if (entry) record();
+        if (first >= 0) {
+          const LaneStep &a = st[first], &b = st[last];
+          tile_bbox.expand(openvdb::Coord(a.x[l], a.y[l], a.z[l]));
+          tile_bbox.expand(openvdb::Coord(b.x[l], b.y[l], b.z[l]));
+        }
+        n_surface += surface, n_carved += eroded, n_removed += gone;
+      };
+      const auto flush = [&] {
+        std::array<LaneSegment, 4> segs;
+        for (int i = 0; i < n_pending; ++i) segs[size_t(i)] = pending[size_t(i)].seg;
+        TraverseLanes(segs.data(), n_pending, vs, -c.trunc, voxels);
+        for (int i = 0; i < n_pending; ++i)
+          apply(i, pending[size_t(i)].w, pending[size_t(i)].measured);
+        n_pending = 0;
+      };
       for (size_t k = tile.begin; k < tile.end; ++k) {
         // The rays of a tile are scattered over the batch: ask for one a few rays ahead.
         if (k + 8 < tile.end) __builtin_prefetch(&rays[order[k + 8]]);
@@ -339,90 +451,8 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
         }
         const auto march = [&](const Eigen::Vector3d& u, double s0, float w, bool measured) {
           // Signed distance of voxel ijk along u: range - (ijk vs - o) . u.
-          const double c0 = ray.range + o.dot(u);
-          const Eigen::Vector3d uv = vs * u;
-          // The leaves of the voxel: set each time the ray enters a leaf (a ray spends
-          // several voxels in each), from the thread's leaf cache.
-          Leaf* leaf = nullptr;
-          WeightLeaf* wleaf = nullptr;
-          float* dv = nullptr;  // their values, written in place
-          uint16_t* wv = nullptr;
-          LeafCache::Entry* entry = nullptr;
-          bool leaf_unrecorded = false;  // not yet in the list of leaves written
-          // A ray's voxels are monotone along each axis, so the bounding box of those it
-          // wrote is that of the first and the last.
-          openvdb::Coord first_written, last_written;
-          bool wrote = false;
-          uint64_t surface = 0, eroded = 0, gone = 0;
-          const auto enter = [&](openvdb::Coord ijk) {
-            const uint64_t key = LeafKey(ijk);
-            LeafCache::Entry* e = &cache.At(key);
-            if (e->key != key) e = &cache.Fill(key, sdf_acc, w_acc);
-            leaf = e->sdf, wleaf = e->w, dv = e->dv, wv = e->wv;
-            entry = e;
-            leaf_unrecorded = !e->recorded;
-          };
-          const auto update = [&](const openvdb::Coord& ijk, openvdb::Index off, double sdf) {
-            if (sdf < -c.trunc) return false;
-            if (!leaf) return true;  // carve band over unmapped space
-            const bool on = leaf->isValueOn(off);
-            // Most voxels of a band are on, so the select below predicts well as a branch
-            // (selecting by arithmetic measured slower).
-            const float D = dv[off], W_stored = float(wv[off]) * c.w_step;
-            const float W = on ? W_stored : 0.0f;
-            if (sdf <= c.trunc) {
-              // Held solid, measured well in front of the surface: erode, then average.
-              const bool erode = measured & (W > 0) & (D < 0) & (sdf > c.carve_inside);
-              const float W_old = erode ? std::max(0.0f, W * c.keep - c.erosion * w) : W;
-              eroded += erode;
-              // Weighted running average, weight capped (Curless & Levoy 1996).
-              const float d = static_cast<float>(sdf), w_new = W_old + w;
-              const float avg = (W_old * D + w * d) / w_new;
-              // The code of the new weight: to the nearest step, capped at w_max's code,
-              // and at least one (an observed voxel has a weight). The average above used
-              // the old code's weight.
-              const uint16_t code = static_cast<uint16_t>(
-                  std::max(1.0f, std::min(w_new * c.inv_w_step + 0.5f, c.max_code)));
-              dv[off] = W_old > 0 ? avg : d;
-              wv[off] = code;
-              leaf->setActiveState(off, true);
-              wleaf->setActiveState(off, true);
-              ++surface;
-            } else if (on && W > 0 && D <= 0) {
-              // Free space through a voxel held solid: erode it.
-              const float w_left = W * c.keep - c.erosion * w;
-              // Rounded to the step: one that rounds to nothing is gone.
-              const uint16_t code =
-                  w_left > 0
-                      ? static_cast<uint16_t>(std::min(w_left * c.inv_w_step + 0.5f, c.max_code))
-                      : uint16_t{0};
-              ++eroded;
-              if (code == 0) {
-                dv[off] = c.ftrunc, wv[off] = 0;
-                leaf->setActiveState(off, false);
-                wleaf->setActiveState(off, false);
-                ++gone;
-              } else {
-                wv[off] = code;
-                wleaf->setActiveState(off, true);
-              }
-            } else {
-              return true;
-            }
-            if (leaf_unrecorded) {
-              // Once per leaf and thread, unless the cache lost it in between (a
-              // repeat is harmless: the list is sorted and made unique below).
-              leaf_unrecorded = false;
-              entry->recorded = true;
-              leaves.push_back(entry->key);
-            }
-            if (!wrote) first_written = ijk, wrote = true;
-            last_written = ijk;
-            return true;
-          };
-          TraverseVoxels(o, u, s0, seg.s_end, vs, c0, uv, enter, update);
-          if (wrote) tile_bbox.expand(first_written), tile_bbox.expand(last_written);
-          n_surface += surface, n_carved += eroded, n_removed += gone;
+          pending[n_pending++] = {{o, u, s0, seg.s_end, ray.range + o.dot(u), vs * u}, w, measured};
+          if (n_pending == 4) flush();
         };
         march(ray.u, mapped ? seg.s_carve : seg.s_surface, ray.w, true);
         ++n_rays;
@@ -431,6 +461,7 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
           ++n_rays;
         });
       }
+      if (n_pending > 0) flush();
       touched_bbox.local().expand(tile_bbox);
       surface_updates += n_surface;
       total_rays += n_rays;

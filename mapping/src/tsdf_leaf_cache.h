@@ -22,8 +22,10 @@ class LeafCache {
     uint64_t key = ~uint64_t{0};  // never a LeafKey (63 bits used)
     Leaf* sdf = nullptr;
     WeightLeaf* w = nullptr;
-    float* dv = nullptr;
+    float* dv = nullptr;  // values and active masks' words, all null unless both leaves exist
     uint16_t* wv = nullptr;
+    uint64_t* sm = nullptr;
+    uint64_t* wm = nullptr;
     bool recorded = false;  // in the thread's list of leaves written (since the fill)
   };
   LeafCache() : slots_(size_t{1} << kBits) {}
@@ -39,8 +41,11 @@ class LeafCache {
     const openvdb::Coord ijk = LeafOriginOfKey(key);
     e.sdf = sdf_acc.probeLeaf(ijk);
     e.w = e.sdf ? w_acc.probeLeaf(ijk) : nullptr;
-    e.dv = e.sdf ? e.sdf->buffer().data() : nullptr;
-    e.wv = e.w ? e.w->buffer().data() : nullptr;
+    const bool both = e.sdf && e.w;
+    e.dv = both ? e.sdf->buffer().data() : nullptr;
+    e.wv = both ? e.w->buffer().data() : nullptr;
+    e.sm = both ? &e.sdf->getValueMask().template getWord<uint64_t>(0) : nullptr;
+    e.wm = both ? &e.w->getValueMask().template getWord<uint64_t>(0) : nullptr;
     // Waiting for the leaf buffers' cache lines is most of the march's time: on a miss
     // (mostly a leaf's first visit), ask for all of them at once (a band covers most of
     // the leaf, and the rays after this one will need the rest).

@@ -9,6 +9,7 @@
 #include <set>
 
 #include "../../mapping/src/tsdf_traverse.h"
+#include "../../mapping/src/tsdf_traverse_lanes.h"
 #include "strata/mapping/heightmap.h"
 
 namespace strata::mapping {
@@ -241,12 +242,14 @@ TEST(Tsdf, SameResultForAnyThreadCountAndChangesAreTracked) {
   EXPECT_TRUE(a.TakeChanges().empty());
 }
 
-/// The march's leaf-aware traversal against the plain DDA: the same voxels in the same
-/// order, each with its offset in its leaf and the value of a linear function, a leaf
-/// entered (before its first voxel) exactly where the leaf changes, the segment's end and
-/// an early stop honoured. Random rays, axis-parallel ones, rays through voxel corners
-/// (ties between axes), empty-length segments and negative coordinates.
-TEST(Tsdf, LeafLocalTraversalVisitsTheVoxelsOfTheDda) {
+/// The march's traversal of four segments at once against the plain DDA, with AVX2 and
+/// without: the same voxels in the same order for each segment, each with its offset in its
+/// leaf and the value of a linear function, the entry into a leaf marked exactly where the
+/// leaf changes (the first voxel included), the segment's end and the stop before the first
+/// value under v_min honoured; the two kinds give identical output. Random rays,
+/// axis-parallel ones, rays through voxel corners (ties between axes), empty-length
+/// segments, negative coordinates, and groups of one to four segments.
+TEST(Tsdf, LaneTraversalVisitsTheVoxelsOfTheDda) {
   using detail::Leaf;
   struct Case {
     Eigen::Vector3d o, u;
@@ -273,44 +276,60 @@ TEST(Tsdf, LeafLocalTraversalVisitsTheVoxelsOfTheDda) {
     const double s0 = len(rng);
     cases.push_back({o, u.normalized(), s0, trial % 13 == 0 ? s0 : s0 + len(rng)});
   }
-  for (size_t k = 0; k < cases.size(); ++k) {
-    const Case& r = cases[k];
-    std::vector<openvdb::Coord> cells;
-    detail::Traverse(r.o, r.u, r.s0, r.s1, vs, [&](const openvdb::Coord& c) {
-      cells.push_back(c);
-      return true;
-    });
-    ASSERT_FALSE(cells.empty()) << "case " << k;
-    // Some stop half way (f returns false on the voxel it stops at); the others run to
-    // the segment's end.
-    const bool stop = k % 7 == 3;
-    const size_t n = stop ? std::max<size_t>(cells.size() / 2, 1) : cells.size();
-    // Events: 'E' enter a leaf at a voxel, 'F' visit a voxel.
-    using Event = std::pair<char, openvdb::Coord>;
-    std::vector<Event> expected, got;
-    for (size_t i = 0; i < n; ++i) {
-      if (i == 0 || (cells[i] & ~7) != (cells[i - 1] & ~7)) expected.emplace_back('E', cells[i]);
-      expected.emplace_back('F', cells[i]);
+  detail::LaneVoxels simd_out, scalar_out;
+  const bool have_simd = detail::lanes::HaveAvx2();
+  for (size_t first = 0, group = 0; first < cases.size(); ++group) {
+    const int n = static_cast<int>(std::min<size_t>(1 + group % 4, cases.size() - first));
+    detail::LaneSegment seg[4];
+    std::vector<openvdb::Coord> cells[4];
+    std::vector<double> values[4];
+    for (int l = 0; l < n; ++l) {
+      const Case& r = cases[first + size_t(l)];
+      detail::Traverse(r.o, r.u, r.s0, r.s1, vs, [&](const openvdb::Coord& c) {
+        cells[l].push_back(c);
+        return true;
+      });
+      seg[l] = {r.o, r.u, r.s0, r.s1, pos(rng) * 100, vs * r.u};
+      for (const auto& c : cells[l]) {
+        values[l].push_back(seg[l].c -
+                            (c.x() * seg[l].g.x() + c.y() * seg[l].g.y() + c.z() * seg[l].g.z()));
+      }
     }
-    bool offsets_ok = true;
-    double worst_v = 0;  // the stepped linear function against its direct value
-    const double c = pos(rng) * 100;
-    const Eigen::Vector3d g = vs * r.u;
-    size_t visits = 0;
-    detail::TraverseVoxels(
-        r.o, r.u, r.s0, r.s1, vs, c, g, [&](openvdb::Coord v) { got.emplace_back('E', v); },
-        [&](const openvdb::Coord& v, openvdb::Index offset, double value) {
-          offsets_ok = offsets_ok && offset == Leaf::coordToOffset(v);
-          worst_v = std::max(
-              worst_v, std::abs(value - (c - (v.x() * g.x() + v.y() * g.y() + v.z() * g.z()))));
-          got.emplace_back('F', v);
-          return !stop || ++visits < n;
-        });
-    EXPECT_EQ(got, expected) << "case " << k;
-    EXPECT_TRUE(offsets_ok) << "case " << k;
-    EXPECT_LT(worst_v, 1e-9) << "case " << k;
+    // v_min: none, or half way between two voxels' values (v falls along a segment).
+    double v_min = -INFINITY;
+    if (group % 3 == 1 && values[0].size() > 2) {
+      const size_t m = values[0].size() / 2;
+      v_min = 0.5 * (values[0][m] + values[0][m - 1]);
+    }
+    detail::TraverseLanes(seg, n, vs, v_min, scalar_out, false);
+    if (have_simd) detail::TraverseLanes(seg, n, vs, v_min, simd_out, true);
+    for (int l = 0; l < n; ++l) {
+      const size_t k = first + size_t(l);
+      ASSERT_FALSE(cells[l].empty()) << "case " << k;
+      size_t expected_n = 0;
+      while (expected_n < cells[l].size() && !(values[l][expected_n] < v_min)) ++expected_n;
+      ASSERT_EQ(scalar_out.count[l], static_cast<int>(expected_n)) << "case " << k;
+      for (size_t i = 0; i < expected_n; ++i) {
+        const detail::LaneStep& st = scalar_out.steps[i];
+        const openvdb::Coord got(st.x[l], st.y[l], st.z[l]);
+        ASSERT_EQ(got, cells[l][i]) << "case " << k << " voxel " << i;
+        const bool enter = i == 0 || (cells[l][i] & ~7) != (cells[l][i - 1] & ~7);
+        EXPECT_EQ(st.offset[l] < 0, enter) << "case " << k << " voxel " << i;
+        EXPECT_EQ(static_cast<openvdb::Index>(st.offset[l] & 511), Leaf::coordToOffset(got))
+            << "case " << k << " voxel " << i;
+        EXPECT_NEAR(st.v[l], values[l][i], 1e-9) << "case " << k << " voxel " << i;
+      }
+      if (!have_simd) continue;
+      ASSERT_EQ(simd_out.count[l], scalar_out.count[l]) << "case " << k;
+      for (int i = 0; i < scalar_out.count[l]; ++i) {
+        const detail::LaneStep &a = simd_out.steps[size_t(i)], &b = scalar_out.steps[size_t(i)];
+        EXPECT_TRUE(a.x[l] == b.x[l] && a.y[l] == b.y[l] && a.z[l] == b.z[l] &&
+                    a.offset[l] == b.offset[l] && a.v[l] == b.v[l])
+            << "case " << k << " voxel " << i;
+      }
+    }
+    first += size_t(n);
   }
 }
-
 }  // namespace
 }  // namespace strata::mapping
