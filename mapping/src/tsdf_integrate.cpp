@@ -131,10 +131,12 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   };
 
   // The leaves the truncation bands need are found as the rays are made (DDA at leaf
-  // resolution). Neighbouring rays (and a beam's sub-rays) share most of their leaves: a
-  // key seen recently is not pushed again, which keeps the lists short.
+  // resolution, four segments at a time: TraverseLanesCells). Neighbouring rays (and a
+  // beam's sub-rays) share most of their leaves: a key seen recently is not pushed again,
+  // which keeps the lists short.
   tbb::enumerable_thread_specific<std::vector<uint64_t>> needed;
   tbb::enumerable_thread_specific<RecentKeys> needed_recent;
+  tbb::enumerable_thread_specific<detail::LaneVoxels> needed_cells;
   std::atomic<size_t> valid_rays{0};
   // One scan at a time (a ping's few hundred rays, or a beam's sub-rays: work enough),
   // so that a call with a few scans still uses every thread.
@@ -142,10 +144,24 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     size_t valid = 0;
     auto& needed_out = needed.local();
     auto& recent = needed_recent.local();
-    const auto add = [&](const openvdb::Coord& leaf) {
-      const uint64_t key = LeafKey(LeafCoordToOrigin(leaf));
-      if (recent.Insert(key)) needed_out.push_back(key);
-      return true;
+    auto& cells = needed_cells.local();
+    std::array<LaneSegment, 4> queue;
+    int queued = 0;
+    const auto flush = [&] {
+      detail::TraverseLanesCells(queue.data(), queued, vs * Leaf::DIM, 0.5 / Leaf::DIM, cells);
+      for (int l = 0; l < queued; ++l) {
+        for (int k = 0; k < cells.count[l]; ++k) {
+          const detail::LaneStep& st = cells.steps[size_t(k)];
+          const uint64_t key =
+              LeafKey(LeafCoordToOrigin(openvdb::Coord(st.x[l], st.y[l], st.z[l])));
+          if (recent.Insert(key)) needed_out.push_back(key);
+        }
+      }
+      queued = 0;
+    };
+    const auto add = [&](const Eigen::Vector3d& o, const Eigen::Vector3d& u, double s0, double s1) {
+      queue[size_t(queued++)] = {o, u, s0, s1, 0, Eigen::Vector3d::Zero()};
+      if (queued == 4) flush();
     };
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const ScanView& scan = scans[i];
@@ -171,12 +187,12 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
         ++valid;
         const Segment seg = segment(ray);
         const Eigen::Vector3d& o = scan.origin_map;
-        Traverse(o, ray.u, seg.s_surface, seg.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
-        for_each_subray(ray, [&](const Eigen::Vector3d& d, float) {
-          Traverse(o, d, seg.s_surface, seg.s_end, vs * Leaf::DIM, add, 0.5 / Leaf::DIM);
-        });
+        add(o, ray.u, seg.s_surface, seg.s_end);
+        for_each_subray(
+            ray, [&](const Eigen::Vector3d& d, float) { add(o, d, seg.s_surface, seg.s_end); });
       }
     }
+    if (queued > 0) flush();
     valid_rays += valid;
   });
   if (valid_rays == 0) return stats;

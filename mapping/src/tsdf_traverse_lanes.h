@@ -67,9 +67,10 @@ inline void StepScalar(const LaneSegment& seg, int l, double vs, double v_min, L
 }
 
 /// TraverseVoxels in the lanes of AVX2 registers: the same operations in the same order
-/// (no fused multiply-adds), so the same voxels and values.
+/// (no fused multiply-adds), so the same voxels and values. With another `shift`, the cells
+/// of Traverse(..., shift) (the offsets and entries are then of no use).
 [[gnu::target("avx2")]] inline void StepAvx2(const LaneSegment* seg, int n_seg, double vs,
-                                             double v_min, LaneVoxels& out) {
+                                             double v_min, LaneVoxels& out, double shift = 0.5) {
   // An idle lane: no voxel, and finite values (it is stepped with the others).
   static const LaneSegment kIdle{Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), 0, -1, 0,
                                  Eigen::Vector3d::Zero()};
@@ -79,7 +80,7 @@ inline void StepScalar(const LaneSegment& seg, int l, double vs, double v_min, L
 #define STRATA_LANES(field) _mm256_set_pd(g[3]->field, g[2]->field, g[1]->field, g[0]->field)
   const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0),
                 inf = _mm256_set1_pd(INFINITY), vsv = _mm256_set1_pd(vs),
-                inv_vs = _mm256_set1_pd(1.0 / vs), half = _mm256_set1_pd(0.5);
+                inv_vs = _mm256_set1_pd(1.0 / vs), half = _mm256_set1_pd(shift);
   const __m256d s0 = STRATA_LANES(s0);
   const __m256d s1 = STRATA_LANES(s1);
   __m256d on = _mm256_cmp_pd(s0, s1, _CMP_LE_OQ);
@@ -187,6 +188,32 @@ inline void TraverseLanes(const LaneSegment* seg, int n, double vs, double v_min
       out.count[l] = 0;
       if (l < n) lanes::StepScalar(seg[l], l, vs, v_min, out);
     }
+  }
+}
+
+/// The cells of size `cell` (cell i spanning [i - shift, i + 1 - shift)) that segments
+/// seg[0 .. n) cross, as Traverse visits them, into out (the steps' x, y, z; their v and
+/// offsets are of no use); the segments' c and g are not used.
+inline void TraverseLanesCells(const LaneSegment* seg, int n, double cell, double shift,
+                               LaneVoxels& out, bool simd = lanes::HaveAvx2()) {
+  if (simd) {
+    lanes::StepAvx2(seg, n, cell, -INFINITY, out, shift);
+    return;
+  }
+  for (int l = 0; l < 4; ++l) {
+    int count = 0;
+    if (l < n) {
+      Traverse(
+          seg[l].o, seg[l].u, seg[l].s0, seg[l].s1, cell,
+          [&](const openvdb::Coord& c) {
+            if (size_t(count) == out.steps.size()) out.steps.resize(out.steps.size() * 2 + 64);
+            LaneStep& o = out.steps[size_t(count++)];
+            o.x[l] = c.x(), o.y[l] = c.y(), o.z[l] = c.z();
+            return true;
+          },
+          shift);
+    }
+    out.count[l] = count;
   }
 }
 

@@ -248,7 +248,8 @@ TEST(Tsdf, SameResultForAnyThreadCountAndChangesAreTracked) {
 /// leaf changes (the first voxel included), the segment's end and the stop before the first
 /// value under v_min honoured; the two kinds give identical output. Random rays,
 /// axis-parallel ones, rays through voxel corners (ties between axes), empty-length
-/// segments, negative coordinates, and groups of one to four segments.
+/// segments, negative coordinates, and groups of one to four segments. The same at leaf
+/// resolution (TraverseLanesCells).
 TEST(Tsdf, LaneTraversalVisitsTheVoxelsOfTheDda) {
   using detail::Leaf;
   struct Case {
@@ -326,6 +327,26 @@ TEST(Tsdf, LaneTraversalVisitsTheVoxelsOfTheDda) {
         EXPECT_TRUE(a.x[l] == b.x[l] && a.y[l] == b.y[l] && a.z[l] == b.z[l] &&
                     a.offset[l] == b.offset[l] && a.v[l] == b.v[l])
             << "case " << k << " voxel " << i;
+      }
+    }
+    // At leaf resolution (the cells the march's leaves are found by).
+    for (const bool simd : {false, true}) {
+      if (simd && !have_simd) continue;
+      detail::TraverseLanesCells(seg, n, vs * Leaf::DIM, 0.5 / Leaf::DIM, scalar_out, simd);
+      for (int l = 0; l < n; ++l) {
+        std::vector<openvdb::Coord> leaves, got;
+        detail::Traverse(
+            seg[l].o, seg[l].u, seg[l].s0, seg[l].s1, vs * Leaf::DIM,
+            [&](const openvdb::Coord& c) {
+              leaves.push_back(c);
+              return true;
+            },
+            0.5 / Leaf::DIM);
+        for (int i = 0; i < scalar_out.count[l]; ++i) {
+          const detail::LaneStep& st = scalar_out.steps[size_t(i)];
+          got.emplace_back(st.x[l], st.y[l], st.z[l]);
+        }
+        EXPECT_EQ(got, leaves) << "case " << first + size_t(l) << (simd ? " (AVX2)" : "");
       }
     }
     first += size_t(n);
