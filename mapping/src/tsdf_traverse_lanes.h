@@ -2,12 +2,13 @@
 /// @brief Internal to tsdf_integrate.cpp (and its test and bench): the voxel traversal of up
 /// to four ray segments at once, into a list of the voxels of each.
 ///
-/// One ray's traversal is a chain: every step's axis depends on the step before, so a
-/// single ray runs at the latency of that chain (some 20 cycles a step, with a
-/// mispredicted exit per ray), whatever the core could do beside it. Four rays stepped
-/// together in the lanes of AVX2 registers share those cycles; the voxels are written out
-/// per step and lane, and the caller then visits each ray's voxels in turn, in the same
-/// order as TraverseVoxels would (so the updates, and the grid, are the same).
+/// One ray's traversal is a chain: every step's axis depends on the step before, with a
+/// mispredicted exit per ray. Four rays stepped together in the lanes of AVX2 registers
+/// share those cycles (bench/traverse_bench: 5.3 against 8.1 ns a voxel, set-up and leaf
+/// tracking included); the voxels are written out per step and lane, each with its offset
+/// in its leaf and a mark where it enters one, and the caller then visits each ray's
+/// voxels in turn, in the same order as TraverseVoxels (so the updates, and the grid, are
+/// the same). The caller's update loop is then smaller than one with the DDA inside it.
 #pragma once
 
 #include <immintrin.h>

@@ -20,9 +20,11 @@
 /// are bucketed by the tile (a column of leaves wider than a band reaches) of their hit
 /// point, and tiles of one of 9 colours (tile x mod 3, tile y mod 3) are integrated in
 /// parallel, each by one task marching its rays voxel by voxel (Amanatides & Woo DDA)
-/// straight into the leaves. Tiles of a colour are 3 apart, so no two tasks write one
-/// leaf, no locks or sample buffers are needed, and the order of updates, hence the
-/// result, is the same for any number of threads.
+/// straight into the leaves. The DDA runs four rays at once in the lanes of AVX2
+/// registers (with a scalar fallback giving the same voxels), and each ray's voxels are
+/// then updated in turn, in ray order. Tiles of a colour are 3 apart, so no two tasks
+/// write one leaf, no locks or sample buffers are needed, and the order of updates, hence
+/// the result, is the same for any number of threads.
 #pragma once
 
 #include <openvdb/openvdb.h>
