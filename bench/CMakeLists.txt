@@ -15,3 +15,4 @@ target_link_libraries(ws_bench PRIVATE Boost::headers Boost::system Threads::Thr
 # The march's traversal alone (BENCHMARKS.md, TSDF integration, session 14).
 add_executable(traverse_bench traverse_bench.cpp)
 target_link_libraries(traverse_bench PRIVATE OpenVDB::openvdb Eigen3::Eigen strata_warnings)
+set_source_files_properties(traverse_bench.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

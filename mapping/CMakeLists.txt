@@ -31,3 +31,7 @@ target_link_libraries(strata_mapping
           draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
           SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_include_directories(strata_mapping PRIVATE ${GeographicLib_INCLUDE_DIRS})
+# The march's AVX2 lanes and its scalar traversals must round alike (the leaves a band
+# needs are found by one, the voxels updated by the other): no fused multiply-adds, even
+# where the compiler is allowed FMA (-march=native).
+set_source_files_properties(src/tsdf_integrate.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

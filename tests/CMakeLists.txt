@@ -73,3 +73,5 @@ strata_test(server_live_test SOURCES server/server_live_test.cpp server/server_l
   server/server_bad_input_test.cpp server/server_bad_input_ws_test.cpp server/server_tls_test.cpp
   LIBS strata::server strata::mapping strata::ingest strata::sim Boost::headers Boost::system
        OpenSSL::SSL Threads::Threads nlohmann_json::nlohmann_json)
+# The lanes' test compares AVX2 and scalar traversals bit for bit (see mapping/CMakeLists.txt).
+set_source_files_properties(mapping/tsdf_test.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -5,6 +5,7 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <set>
 
@@ -297,10 +298,12 @@ TEST(Tsdf, LaneTraversalVisitsTheVoxelsOfTheDda) {
       }
     }
     // v_min: none, or half way between two voxels' values (v falls along a segment).
+    // The values are those of one lane (the others stop wherever that falls for them).
     double v_min = -INFINITY;
-    if (group % 3 == 1 && values[0].size() > 2) {
-      const size_t m = values[0].size() / 2;
-      v_min = 0.5 * (values[0][m] + values[0][m - 1]);
+    const std::vector<double>& cut = values[group % size_t(n)];
+    if (group % 3 == 1 && cut.size() > 2) {
+      const size_t m = cut.size() / 2;
+      v_min = 0.5 * (cut[m] + cut[m - 1]);
     }
     detail::TraverseLanes(seg, n, vs, v_min, scalar_out, false);
     if (have_simd) detail::TraverseLanes(seg, n, vs, v_min, simd_out, true);
@@ -351,6 +354,7 @@ TEST(Tsdf, LaneTraversalVisitsTheVoxelsOfTheDda) {
     }
     first += size_t(n);
   }
+  if (!have_simd) std::printf("[   NOTE   ] no AVX2 here: the scalar lanes alone were checked\n");
 }
 }  // namespace
 }  // namespace strata::mapping
