@@ -15,7 +15,7 @@
 #include <unordered_map>
 
 #include "strata/mapping/tsdf_volume.h"
-#include "tsdf_leaf_cache.h"
+#include "tsdf_march.h"
 #include "tsdf_traverse.h"
 #include "tsdf_traverse_lanes.h"
 
@@ -23,14 +23,16 @@ namespace strata::mapping {
 namespace {
 
 using detail::LaneSegment;
-using detail::LaneStep;
 using detail::LeafCache;
 using detail::LeafCoordToOrigin;
 using detail::LeafKey;
 using detail::LeafOriginOfKey;
+using detail::MarchConstants;
+using detail::MarchCounts;
 using detail::RecentKeys;
 using detail::Traverse;
 using detail::TraverseLanes;
+using detail::UpdateLane;
 using detail::WeightLeaf;
 using Leaf = detail::Leaf;
 
@@ -305,21 +307,15 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
   make_leaves();
   group.wait();
 
-  // 3. The march, one colour after another. What the voxel loop reads is copied into each
-  //    task's own frame (not read through the closures), and the leaf cache's refill is
-  //    out of line: the loop then keeps its state in registers.
-  struct Constants {
-    double trunc, carve_inside;
-    float ftrunc, erosion, keep, w_step, inv_w_step, max_code;
-  };
-  const Constants constants{trunc,
-                            config_.carve_inside_m,
-                            static_cast<float>(trunc),
-                            config_.carve_erosion,
-                            config_.carve_keep,
-                            weight_step_,
-                            inv_weight_step_,
-                            max_weight_code_};
+  // 3. The march, one colour after another (UpdateLane, tsdf_march.h).
+  const MarchConstants constants{trunc,
+                                 config_.carve_inside_m,
+                                 static_cast<float>(trunc),
+                                 config_.carve_erosion,
+                                 config_.carve_keep,
+                                 weight_step_,
+                                 inv_weight_step_,
+                                 max_weight_code_};
   std::atomic<uint64_t> surface_updates{0}, carved{0}, removed{0}, total_rays{0};
   tbb::enumerable_thread_specific<std::vector<uint64_t>> touched;
   tbb::enumerable_thread_specific<LeafCache> leaf_cache;
@@ -332,13 +328,14 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
     }
     tbb::parallel_for(size_t{0}, mine.size(), [&](size_t m) {
       const Tile& tile = tiles[mine[m]];
-      const Constants c = constants;
+      const MarchConstants c = constants;
       auto sdf_acc = sdf_->getAccessor();
       auto w_acc = weight_->getAccessor();
       auto& leaves = touched.local();
       auto& cache = leaf_cache.local();
       openvdb::CoordBBox tile_bbox;
-      uint64_t n_surface = 0, n_carved = 0, n_removed = 0, n_rays = 0;
+      MarchCounts counts;
+      uint64_t n_rays = 0;
       // The march: segments are queued four at a time and traversed together
       // (TraverseLanes), then each one's voxels are updated in turn, in queue order.
       struct Pending {
@@ -349,102 +346,13 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       std::array<Pending, 4> pending;
       int n_pending = 0;
       auto& voxels = lane_voxels.local();
-      // Updates the voxels of lane l of `voxels`, a segment of weight w. The loop is kept
-      // small (it runs per voxel): the leaf's values and masks are used directly, and what
-      // is done per leaf (the lookup, recording it as written) is done on entering it.
-      const auto apply = [&](int l, float w, bool measured) {
-        const int n = voxels.count[l];
-        const LaneStep* st = voxels.steps.data();
-        float* dv = nullptr;
-        uint16_t* wv = nullptr;
-        uint64_t *sm = nullptr, *wm = nullptr;
-        LeafCache::Entry* entry = nullptr;
-        bool wrote_leaf = false;
-        // A ray's voxels are monotone along each axis, so the bounding box of those it
-        // wrote is that of the first and the last.
-        int first = -1, last = -1;
-        uint64_t surface = 0, eroded = 0, gone = 0;
-        const float ew = c.erosion * w;
-        // Once per leaf and thread, unless the cache lost it in between (a repeat is
-        // harmless: the list is sorted and made unique below).
-        const auto record = [&] {
-          if (wrote_leaf && !entry->recorded) entry->recorded = true, leaves.push_back(entry->key);
-        };
-        for (int k = 0; k < n; ++k) {
-          const int32_t packed = st[k].offset[l];
-          if (packed < 0) {  // enters a leaf
-            if (entry) record();
-            const uint64_t key = LeafKey(openvdb::Coord(st[k].x[l], st[k].y[l], st[k].z[l]));
-            LeafCache::Entry* e = &cache.At(key);
-            if (e->key != key) e = &cache.Fill(key, sdf_acc, w_acc);
-            entry = e, dv = e->dv, wv = e->wv, sm = e->sm, wm = e->wm;
-            wrote_leaf = false;
-          }
-          if (!dv) continue;  // carve band over unmapped space
-          const unsigned off = static_cast<unsigned>(packed) & (Leaf::SIZE - 1);
-          const double sdf = st[k].v[l];
-          const unsigned word = off >> 6;
-          const uint64_t bit = uint64_t{1} << (off & 63);
-          const bool on = (sm[word] & bit) != 0;
-          // Most voxels of a band are on, so the select below predicts well as a branch
-          // (selecting by arithmetic measured slower).
-          const float D = dv[off], W_stored = float(wv[off]) * c.w_step;
-          const float W = on ? W_stored : 0.0f;
-          if (sdf <= c.trunc) {
-            // Held solid, measured well in front of the surface: erode, then average.
-            const bool erode = measured & (W > 0) & (D < 0) & (sdf > c.carve_inside);
-            const float W_old = erode ? std::max(0.0f, W * c.keep - ew) : W;
-            eroded += erode;
-            // Weighted running average, weight capped (Curless & Levoy 1996).
-            const float d = static_cast<float>(sdf), w_new = W_old + w;
-            const float avg = (W_old * D + w * d) / w_new;
-            // The code of the new weight: to the nearest step, capped at w_max's code,
-            // and at least one (an observed voxel has a weight). The average above used
-            // the old code's weight.
-            const uint16_t code = static_cast<uint16_t>(
-                std::max(1.0f, std::min(w_new * c.inv_w_step + 0.5f, c.max_code)));
-            dv[off] = W_old > 0 ? avg : d;
-            wv[off] = code;
-            sm[word] |= bit, wm[word] |= bit;
-            ++surface;
-          } else if (on && W > 0 && D <= 0) {
-            // Free space through a voxel held solid: erode it.
-            const float w_left = W * c.keep - ew;
-            // Rounded to the step: one that rounds to nothing is gone.
-            const uint16_t code =
-                w_left > 0
-                    ? static_cast<uint16_t>(std::min(w_left * c.inv_w_step + 0.5f, c.max_code))
-                    : uint16_t{0};
-            ++eroded;
-            if (code == 0) {
-              dv[off] = c.ftrunc, wv[off] = 0;
-              sm[word] &= ~bit, wm[word] &= ~bit;
-              ++gone;
-            } else {
-              wv[off] = code;
-              wm[word] |= bit;
-            }
-          } else {
-            continue;
-          }
-          wrote_leaf = true;
-          first = first < 0 ? k : first;
-          last = k;
-        }
-        if (entry) record();
-        if (first >= 0) {
-          const LaneStep &a = st[first], &b = st[last];
-          tile_bbox.expand(openvdb::Coord(a.x[l], a.y[l], a.z[l]));
-          tile_bbox.expand(openvdb::Coord(b.x[l], b.y[l], b.z[l]));
-        }
-        n_surface += surface, n_carved += eroded, n_removed += gone;
-      };
       const auto flush = [&] {
         std::array<LaneSegment, 4> segs;
         for (int i = 0; i < n_pending; ++i) segs[size_t(i)] = pending[size_t(i)].seg;
         TraverseLanes(segs.data(), n_pending, vs, -c.trunc, voxels);
         for (int i = 0; i < n_pending; ++i)
-          apply(i, pending[size_t(i)].w, pending[size_t(i)].measured);
+          UpdateLane(voxels, i, pending[size_t(i)].w, pending[size_t(i)].measured, c, cache,
+                     sdf_acc, w_acc, leaves, tile_bbox, counts);
         n_pending = 0;
       };
       for (size_t k = tile.begin; k < tile.end; ++k) {
@@ -479,10 +387,10 @@ IntegrationStats TsdfVolume::IntegrateRays(const std::vector<ScanView>& scans) {
       }
       if (n_pending > 0) flush();
       touched_bbox.local().expand(tile_bbox);
-      surface_updates += n_surface;
+      surface_updates += counts.surface;
       total_rays += n_rays;
-      carved += n_carved;
-      removed += n_removed;
+      carved += counts.eroded;
+      removed += counts.gone;
     });
   }
   stats.rays = total_rays;
