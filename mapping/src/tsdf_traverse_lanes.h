@@ -77,21 +77,22 @@ inline void StepScalar(const LaneSegment& seg, int l, double vs, double v_min, L
                                  Eigen::Vector3d::Zero()};
   const LaneSegment* g[4];
   for (int l = 0; l < 4; ++l) g[l] = l < n_seg ? &seg[l] : &kIdle;
-    // A field of the four segments (a macro: a lambda would not be compiled for AVX2).
+    // STRATA_LANES: a field of the four segments (a macro: a lambda would not be compiled
+    // for AVX2).
 #define STRATA_LANES(field) _mm256_set_pd(g[3]->field, g[2]->field, g[1]->field, g[0]->field)
   const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0),
                 inf = _mm256_set1_pd(INFINITY), vsv = _mm256_set1_pd(vs),
-                inv_vs = _mm256_set1_pd(1.0 / vs), half = _mm256_set1_pd(shift);
+                inv_vs = _mm256_set1_pd(1.0 / vs), shift_v = _mm256_set1_pd(shift);
   const __m256d s0 = STRATA_LANES(s0);
   const __m256d s1 = STRATA_LANES(s1);
-  __m256d on = _mm256_cmp_pd(s0, s1, _CMP_LE_OQ);
+  __m256d on = _mm256_cmp_pd(s0, s1, _CMP_LE_OQ);  // off for empty and idle lanes
   // DdaStart per axis: the cell, the step, the first boundary and that between two.
   __m256d cell[3], step[3], t_max[3], t_delta[3];
   for (int a = 0; a < 3; ++a) {
     const __m256d o = STRATA_LANES(o[a]);
     const __m256d u = STRATA_LANES(u[a]);
     const __m256d q =
-        _mm256_add_pd(_mm256_mul_pd(_mm256_add_pd(o, _mm256_mul_pd(s0, u)), inv_vs), half);
+        _mm256_add_pd(_mm256_mul_pd(_mm256_add_pd(o, _mm256_mul_pd(s0, u)), inv_vs), shift_v);
     const __m256d d = _mm256_div_pd(vsv, u);
     const __m256d f = _mm256_floor_pd(q);
     const __m256d pos = _mm256_cmp_pd(u, zero, _CMP_GT_OQ),
@@ -119,11 +120,6 @@ inline void StepScalar(const LaneSegment& seg, int l, double vs, double v_min, L
                                      _mm256_mul_pd(z, gz)));
   const __m256d vmin = _mm256_set1_pd(v_min);
   on = _mm256_and_pd(on, _mm256_cmp_pd(v, vmin, _CMP_NLT_UQ));
-  if (n_seg < 4) {
-    on = _mm256_and_pd(
-        on, _mm256_castsi256_pd(_mm256_set_epi64x(-int64_t{n_seg > 3}, -int64_t{n_seg > 2},
-                                                  -int64_t{n_seg > 1}, -int64_t{n_seg > 0})));
-  }
   __m256d count = _mm256_setzero_pd();
   const __m128i seven = _mm_set1_epi32(7), enter_bit = _mm_set1_epi32(LaneStep::kEnter);
   // The previous voxel: the first one enters its leaf.

@@ -1,0 +1,7 @@
+// Side A: the integrator of the revision run.sh was given, in namespace strata_a.
+#include "api.h"
+#define strata strata_a
+#include "a/src/tsdf_integrate.cpp"
+#include "a/src/tsdf_volume.cpp"
+#define AB_RUN RunA
+#include "side.inc"
