@@ -33,7 +33,7 @@ TEST(CrashRecovery, KillDuringIngestKeepsEveryCommittedVersionBitIdentical) {
     // random moment after a random number of committed versions.
     const size_t after_versions = trial == 0 ? 0 : 1 + rng() % 8;
     const auto delay = std::chrono::milliseconds(trial == 0 ? 30 + rng() % 100 : rng() % 300);
-    std::vector<VersionRecord> seen;  // what the store held just before the kill
+    std::vector<VersionRecord> seen;  // what the store held once killed
     const pid_t pid =
         Spawn({"ingest", log, "--store", store, "--poses", poses, "--version-every", "2"});
     const bool killed = KillWhen(

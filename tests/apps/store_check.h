@@ -102,11 +102,13 @@ inline std::string Slurp(const fs::path& p) {
   return ss.str();
 }
 
-/// Polls `ready` every 10 ms while the child runs; once it holds, waits `extra`, calls
-/// `before_kill` (e.g. to record what the store holds) and SIGKILLs the child.
-/// @return true if the child was killed mid-run, false if it ended first.
+/// Polls `ready` every 10 ms while the child runs; once it holds, waits `extra` and SIGKILLs
+/// the child, then calls `after_kill` (e.g. to record what the store holds: exactly what the
+/// kill left, where a look before the kill could miss a version committed in between).
+/// @return true if the child was killed mid-run (and `after_kill` called), false if it ended
+/// first.
 inline bool KillWhen(pid_t pid, const std::function<bool()>& ready, std::chrono::milliseconds extra,
-                     const std::function<void()>& before_kill = nullptr,
+                     const std::function<void()>& after_kill = nullptr,
                      std::chrono::seconds timeout = std::chrono::seconds(120)) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   int status = 0;
@@ -117,10 +119,11 @@ inline bool KillWhen(pid_t pid, const std::function<bool()>& ready, std::chrono:
   }
   std::this_thread::sleep_for(extra);
   if (waitpid(pid, &status, WNOHANG) == pid) return false;
-  if (before_kill) before_kill();
   kill(pid, SIGKILL);
   waitpid(pid, &status, 0);
-  return WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
+  if (!WIFSIGNALED(status) || WTERMSIG(status) != SIGKILL) return false;
+  if (after_kill) after_kill();
+  return true;
 }
 
 /// The versions of a store (read-only), none if there is no store (yet).
