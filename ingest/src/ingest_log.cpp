@@ -419,13 +419,15 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
       return {};
     }
     if (record < resume_records || r.t() <= resume_after) return {};  // in a committed version
-    if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
-      if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
-    }
     const auto pose = trajectory.At(r.t());
     if (!pose) {
       prep.CountNoPose(r);
       return {};
+    }
+    // A boundary is cut by a scan that is integrated, so that the log's last version is
+    // the one marked complete even when the scans after it have no pose.
+    if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
+      if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
     }
     if (registrar) {
       const Pose corrected = registrar->Corrected(*pose);

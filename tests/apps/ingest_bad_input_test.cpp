@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -336,6 +337,42 @@ TEST_F(IngestBadInput, DuplicatedRecordsAreIntegratedOnce) {
     EXPECT_EQ(got[i].pings, ref.versions()[i].pings);
   }
   EXPECT_TRUE(GridAt(Path("store"), got.back().id) == ref.Grid(got.back().id));
+}
+
+TEST_F(IngestBadInput, ScansWithoutAPoseAfterTheLastVersionStillCompleteTheLog) {
+  // The trajectory ends 5 s before the log does: the scans after it have no pose. The
+  // log's last version (the last one with scans) is marked complete, so that ingesting
+  // the log again finds it done instead of resuming into nothing.
+  const Log log = ReadLog(SmallLog());
+  const double t_end = log.records[Pings(log).back()].t();
+  const double cut = t_end - 5.0;
+  std::ifstream in(SmallPoses());
+  std::ofstream out(Path("cut.tum"));
+  size_t kept = 0;
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty() && line[0] != '#' && std::stod(line) > cut) break;
+    out << line << "\n";
+    ++kept;
+  }
+  out.close();
+  ASSERT_GT(kept, 10u);
+  const std::string cmd =
+      "ingest " + SmallLog() + " --store " + Path("store") + " --poses " + Path("cut.tum");
+  const auto first = Strata(cmd + " --version-every 2");
+  ASSERT_EQ(first.exit_code, 0) << first.out;
+  EXPECT_GT(Parse(first.out).no_pose, 0u) << first.out;
+  const auto versions = StoreVersions(Path("store"));
+  ASSERT_GE(versions.size(), 3u);
+  EXPECT_LE(versions.back().data_t1_s, cut);
+  for (size_t i = 0; i < versions.size(); ++i) {
+    EXPECT_EQ(nlohmann::json::parse(versions[i].parameters).value("log_complete", false),
+              i + 1 == versions.size())
+        << "version " << versions[i].id;
+  }
+  const auto again = Strata(cmd + " --version-every 2");
+  ASSERT_EQ(again.exit_code, 0) << again.out;
+  EXPECT_NE(again.out.find("is already in the store"), std::string::npos) << again.out;
+  EXPECT_EQ(StoreVersions(Path("store")).size(), versions.size());
 }
 
 TEST_F(IngestBadInput, TruncatedLogKeepsEveryCompleteRecord) {
