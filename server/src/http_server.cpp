@@ -152,9 +152,11 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return Send(
           ErrorResponse(503, "too many diff and verify requests in progress; retry later", "busy"));
     }
+    state_->metrics.AddSlowRequests(1);
     state_->run_slow([self = this->shared_from_this(), req = std::move(req)] {
       HttpResponse r = HandleRequest(req, self->state_->context);
       --self->state_->slow_requests;
+      self->state_->metrics.AddSlowRequests(-1);
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });

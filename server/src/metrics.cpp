@@ -105,6 +105,11 @@ void Metrics::AddPendingIngests(int64_t delta) {
   ingests_pending_ += delta;
 }
 
+void Metrics::AddSlowRequests(int64_t delta) {
+  std::lock_guard lock(mutex_);
+  slow_requests_ += delta;
+}
+
 std::string Metrics::Text() const {
   std::lock_guard lock(mutex_);
   std::string out;
@@ -156,6 +161,9 @@ std::string Metrics::Text() const {
   Family(out, "strata_ingests_pending", "gauge",
          "POSTed logs accepted and not yet answered (queued or being ingested).");
   out += "strata_ingests_pending " + std::to_string(ingests_pending_) + "\n";
+  Family(out, "strata_slow_requests", "gauge",
+         "Diff and verify requests taken on and not yet answered.");
+  out += "strata_slow_requests " + std::to_string(slow_requests_) + "\n";
   return out;
 }
 

@@ -190,7 +190,7 @@ TEST(CrashRecovery, ServerKilledDuringAnIngestPostKeepsEveryCommittedVersion) {
       const bool killed = KillWhen(
           server.pid, [] { return true; }, delay, [&] { seen = StoreVersions(store); });
       Wait(curl);
-      if (killed) ++mid_run;
+      if (killed && seen.size() < ref.versions().size()) ++mid_run;  // before its version
       EXPECT_TRUE(killed || Slurp(dir / "kill.code") == "201") << where;
     }
     const auto v = Strata("verify --store " + store);

@@ -326,15 +326,22 @@ TEST_F(LiveServer, WatchDeliversEachVersionLiveAndCatchesUpAfterARestart) {
               max_latency);
   // The server goes away; a version is committed while it is down; the watcher
   // reconnects to the restarted server and delivers it from the API, once.
+  const std::string third_log = ThirdLog(root_);  // simulated first: the port is free briefly
   server->Stop();
   server.reset();
   ASSERT_TRUE(watch.WaitFor(5s * kSlowBuild, [](const auto& ev) {
     return ev.back().event.kind == client::WatchEvent::Kind::kDisconnected;
   }));
-  const auto third = IngestSecond(store, ThirdLog(root_));
+  const auto third = IngestSecond(store, third_log);
   ASSERT_FALSE(third.empty());
   so.bind = "127.0.0.1:" + std::to_string(port);
+  // The same port again. Meanwhile another socket may hold it for a moment (the port came
+  // from the ephemeral range, where the watcher's own reconnects can land), so a few tries.
   auto restarted = Server::Start(so);
+  for (int i = 0; i < 50 && !restarted.ok(); ++i) {
+    std::this_thread::sleep_for(100ms);
+    restarted = Server::Start(so);
+  }
   ASSERT_TRUE(restarted.ok()) << restarted.error().message;
   ASSERT_TRUE(watch.WaitFor(10s * kSlowBuild, [&](const auto& ev) {
     const auto got = WatchThread::VersionIds(ev);

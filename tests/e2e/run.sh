@@ -23,11 +23,19 @@ trap cleanup EXIT
 # An ingest token; reads stay open (the file's "read": "open").
 token=$("$S" token add --file "$dir/tokens.json" --name e2e --role ingest 2>"$dir/token.err") ||
   { cat "$dir/token.err"; exit 1; }
-port=$((18200 + RANDOM % 500))
-"$S" serve --store "$dir/store" --bind "127.0.0.1:$port" --web clients/web/dist --auth "$dir/tokens.json" \
+# Port 0: the kernel picks a free one, which serve prints in its first line.
+"$S" serve --store "$dir/store" --bind "127.0.0.1:0" --web clients/web/dist --auth "$dir/tokens.json" \
   >"$dir/serve.log" 2>&1 &
 pid=$!
-for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+port=
+for _ in $(seq 600); do
+  kill -0 "$pid" 2>/dev/null || { echo "e2e: strata serve exited:"; cat "$dir/serve.log"; exit 1; }
+  port=$(grep -o -m1 'http://127\.0\.0\.1:[0-9]*/' "$dir/serve.log" | sed 's|.*:\([0-9]*\)/|\1|') || true
+  [ -n "$port" ] && curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break
+  port=
+  sleep 0.1
+done
+[ -n "$port" ] || { echo "e2e: strata serve did not start in 60 s:"; cat "$dir/serve.log"; exit 1; }
 mkdir -p build/e2e
 STRATA_URL="http://127.0.0.1:$port" STRATA_ARTIFACTS=build/e2e STRATA_INGEST_TOKEN="$token" \
   STRATA_INGEST_LOG="$dir/sim2/survey.slog" node clients/web/tests/e2e.mjs

@@ -119,7 +119,8 @@ inline mapping::TileId CentreTile(const json& tilejson) {
 /// One keep-alive HTTP/1.1 connection.
 class Client {
  public:
-  explicit Client(uint16_t port, std::chrono::milliseconds timeout = 20s) : socket_(ioc_) {
+  explicit Client(uint16_t port, std::chrono::milliseconds timeout = 120s * kSlowBuild)
+      : socket_(ioc_) {
     socket_.connect({net::ip::make_address("127.0.0.1"), port});
     watchdog_.emplace(socket_.native_handle(), timeout);
   }
@@ -178,7 +179,8 @@ inline Response RawUpgrade(uint16_t port, const std::string& target, const std::
 /// One WebSocket connection to /ws (or another target).
 class WsClient {
  public:
-  explicit WsClient(uint16_t port, std::chrono::milliseconds timeout = 20s) : ws_(ioc_) {
+  explicit WsClient(uint16_t port, std::chrono::milliseconds timeout = 120s * kSlowBuild)
+      : ws_(ioc_) {
     ws_.next_layer().connect({net::ip::make_address("127.0.0.1"), port});
     watchdog_.emplace(ws_.next_layer().native_handle(), timeout);
   }

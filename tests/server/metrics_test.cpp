@@ -81,6 +81,7 @@ TEST(Metrics, EmptyRegistryIsValid) {
   EXPECT_EQ(e.Value("strata_ws_clients"), 0);
   EXPECT_EQ(e.Value("strata_ingest_lag_seconds"), 0);
   EXPECT_EQ(e.Value("strata_ingests_pending"), 0);
+  EXPECT_EQ(e.Value("strata_slow_requests"), 0);
 }
 
 TEST(Metrics, RequestsLatencyAndBytes) {
@@ -147,7 +148,13 @@ TEST(Metrics, GaugesAndCounters) {
   m.AddPendingIngests(1);
   m.AddPendingIngests(1);
   m.AddPendingIngests(-1);
+  m.AddSlowRequests(1);
+  m.AddSlowRequests(1);
+  m.AddSlowRequests(-1);
+  m.AddSlowRequests(1);
   const Exposition e = Parse(m.Text());
+  EXPECT_EQ(e.Value("strata_slow_requests"), 2);
+  EXPECT_EQ(e.types.at("strata_slow_requests"), "gauge");
   EXPECT_EQ(e.Value("strata_ingests_pending"), 1);
   EXPECT_EQ(e.types.at("strata_ingests_pending"), "gauge");
   EXPECT_EQ(e.Value("strata_ws_clients"), 3);

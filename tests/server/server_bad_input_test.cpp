@@ -88,6 +88,8 @@ TEST_F(BadInput, SlowlorisIsClosedAtTheReadTimeoutWhileOthersAreServed) {
   const uint16_t port = server->port();
   // Two slow clients, one header byte a second: a new connection (read_timeout), and one
   // that sent a whole request first (the next header gets idle_timeout).
+  // t0 before they connect: the server's timers for both start after it.
+  const auto t0 = std::chrono::steady_clock::now();
   Client fresh(port), kept(port);
   ASSERT_EQ(kept.Get("/healthz").result_int(), 200);
   std::atomic<bool> stop{false};
@@ -102,7 +104,6 @@ TEST_F(BadInput, SlowlorisIsClosedAtTheReadTimeoutWhileOthersAreServed) {
       for (int k = 0; k < 10 && !stop; ++k) std::this_thread::sleep_for(100ms);
     }
   };
-  const auto t0 = std::chrono::steady_clock::now();
   std::thread a(trickle, std::ref(fresh)), b(trickle, std::ref(kept));
   // Meanwhile another client is served normally, several times.
   Client other(port);
@@ -114,8 +115,8 @@ TEST_F(BadInput, SlowlorisIsClosedAtTheReadTimeoutWhileOthersAreServed) {
     const beast::error_code end = c->ReadEnd();  // no response: closed
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_TRUE(end == net::error::eof || end == net::error::connection_reset) << end.message();
-    EXPECT_GE(s, 1.3);
-    EXPECT_LT(s, 3.0);
+    EXPECT_GE(s, 1.4);
+    EXPECT_LT(s, 10.0);  // trickling the whole request would take 37 s
   }
   stop = true;
   a.join();

@@ -291,24 +291,25 @@ TEST_F(LiveServer, ATileIsAnsweredWhileADiffIsComputed) {
   o.threads = 1;  // one I/O thread: a diff computed on it would hold every tile up
   auto server = Start(o);
   ASSERT_TRUE(server);
-  Client diff(server->port()), tiles(server->port());
+  Client diff(server->port()), tiles(server->port()), probe(server->port());
   const auto tile = CentreTile(json::parse(tiles.Get("/tiles/dem.json").body()));
-  const auto t0 = std::chrono::steady_clock::now();
-  auto since = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto diff_running = [&] {
+    return probe.Get("/metrics").body().find("\nstrata_slow_requests 1") != std::string::npos;
   };
   // The first diff of two versions reconstructs both: hundreds of milliseconds.
   diff.Write(Request(http::verb::get, "/api/v1/diff?from=1&to=" + std::to_string(versions_)));
-  std::this_thread::sleep_for(30ms);
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (!diff_running()) {
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the diff was never taken on";
+    std::this_thread::sleep_for(2ms);
+  }
   const Response t = tiles.Get(DemTarget(tile, "png", "?v=1"));
-  const double tile_s = since();
+  const bool still_running = diff_running();  // the tile came while the diff was computed
   const Response d = diff.Read();
-  const double diff_s = since();
   ASSERT_EQ(t.result_int(), 200);
   ASSERT_EQ(d.result_int(), 200) << d.body();
   EXPECT_TRUE(json::parse(d.body()).contains("net_m3")) << d.body();
-  EXPECT_LT(tile_s, diff_s) << "the tile waited for the diff (tile " << tile_s << " s, diff "
-                            << diff_s << " s)";
+  EXPECT_TRUE(still_running) << "the tile waited for the diff";
 }
 
 }  // namespace

@@ -268,7 +268,7 @@ TEST_F(LiveServer, StopFinishesAnInFlightIngestAndClosesIdleConnections) {
 
 TEST_F(LiveServer, StopFinishesAnInFlightDiff) {
   ServerOptions o;
-  o.shutdown_grace = 5000ms;
+  o.shutdown_grace = 30000ms;
   auto server = Start(o);
   ASSERT_TRUE(server);
   Client busy(server->port());
@@ -278,7 +278,14 @@ TEST_F(LiveServer, StopFinishesAnInFlightDiff) {
     Response r = busy.Read(&e);
     return std::tuple{std::chrono::steady_clock::now(), e ? -1 : r.result_int(), r.body()};
   });
-  std::this_thread::sleep_for(150ms);  // read and under way: the diff takes ~0.5 s
+  {  // Stop once the diff is under way (a fixed wait could come before the request was read)
+    Client probe(server->port());
+    const auto deadline = std::chrono::steady_clock::now() + 60s;
+    while (probe.Get("/metrics").body().find("\nstrata_slow_requests 1") == std::string::npos) {
+      ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the diff was never taken on";
+      std::this_thread::sleep_for(5ms);
+    }
+  }
   const auto stop_at = std::chrono::steady_clock::now();
   server->Stop();
   const auto [answered_at, status, body] = answer.get();

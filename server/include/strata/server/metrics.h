@@ -12,6 +12,8 @@
 ///   - strata_ingest_lag_seconds                           gauge
 ///   - strata_ingests_pending                              gauge (POSTed logs queued or
 ///                                                         being ingested)
+///   - strata_slow_requests                                gauge (diff and verify
+///                                                         requests being worked on)
 ///
 /// Labels must have bounded cardinality: `route` is a route template such as
 /// "/tiles/dem/{z}/{x}/{y}" (never a raw path; unmatched requests use a fixed label
@@ -61,6 +63,8 @@ class Metrics {
   void SetIngestLag(double seconds);
   /// Counts a POSTed log accepted for ingest (+1) or answered (-1).
   void AddPendingIngests(int64_t delta);
+  /// Counts a diff or verify request taken on for the pool (+1) or done (-1).
+  void AddSlowRequests(int64_t delta);
 
   /// All series in the exposition format, each family with # HELP and # TYPE lines,
   /// label values escaped, series sorted by label.
@@ -82,6 +86,7 @@ class Metrics {
   int64_t ws_clients_ = 0;                            // guarded by mutex_
   double ingest_lag_s_ = 0;                           // guarded by mutex_
   int64_t ingests_pending_ = 0;                       // guarded by mutex_
+  int64_t slow_requests_ = 0;                         // guarded by mutex_
 };
 
 }  // namespace strata::server
