@@ -453,6 +453,13 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   if (!read) return read.error();
   if (auto c = commit(true, scan_records); !c) return c.error();
   out.resumed = resume_records > 0 || std::isfinite(resume_after);
+  if (out.versions.empty() && !existing->empty()) {
+    // Resumed, and nothing after the committed versions was integrated (the scans left
+    // had no pose; an earlier binary then cut a boundary without marking the log
+    // complete): the log is done as it is, with no empty version written.
+    out.already_ingested = true;
+    for (const auto& w : *existing) out.versions.push_back(w.id);
+  }
   out.prep = prep.stats();
   if (registrar) out.registration = registrar->stats();
   if (registered_out.is_open()) {

@@ -375,6 +375,40 @@ TEST_F(IngestBadInput, ScansWithoutAPoseAfterTheLastVersionStillCompleteTheLog) 
   EXPECT_EQ(StoreVersions(Path("store")).size(), versions.size());
 }
 
+TEST_F(IngestBadInput, AResumeThatFindsNoScanWithAPoseLeftReportsTheLogDone) {
+  // Killed between versions; the trajectory (the same file) then ends at the last committed
+  // version's data time, so nothing is left to integrate: the resume reports the log as
+  // done, with its versions, and writes no empty version.
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    const std::string store = Path("store-" + std::to_string(attempt));
+    const std::string poses = Path("poses-" + std::to_string(attempt) + ".tum");
+    fs::copy_file(SmallPoses(), poses);
+    const std::vector<std::string> cmd = {"ingest",  SmallLog(), "--store",         store,
+                                          "--poses", poses,      "--version-every", "2"};
+    VersionList seen;
+    KillWhen(
+        Spawn(cmd), [&] { return StoreVersions(store).size() >= 2; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (seen.empty() || nlohmann::json::parse(seen.back().parameters).value("log_complete", false))
+      continue;  // the kill missed the window: try again
+    std::ifstream in(SmallPoses());
+    std::ofstream out(poses, std::ios::trunc);
+    for (std::string line; std::getline(in, line);) {
+      if (!line.empty() && line[0] != '#' && std::stod(line) > seen.back().data_t1_s) break;
+      out << line << "\n";
+    }
+    out.close();
+    std::string line;
+    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
+    const auto again = Strata(line);
+    ASSERT_EQ(again.exit_code, 0) << again.out;
+    EXPECT_NE(again.out.find("is already in the store"), std::string::npos) << again.out;
+    EXPECT_EQ(StoreVersions(store).size(), seen.size()) << "a resume with nothing left wrote";
+    return;
+  }
+  FAIL() << "no kill landed between two versions in 5 attempts";
+}
+
 TEST_F(IngestBadInput, TruncatedLogKeepsEveryCompleteRecord) {
   const Log log = ReadLog(SmallLog());
   const size_t cut = Pings(log)[Pings(log).size() / 2];
