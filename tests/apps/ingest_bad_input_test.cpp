@@ -241,16 +241,7 @@ TEST_F(IngestBadInput, ScansWithoutAPoseAfterTheLastVersionStillCompleteTheLog) 
   const Log log = ReadLog(SmallLog());
   const double t_end = log.records[Pings(log).back()].t();
   const double cut = t_end - 5.0;
-  std::ifstream in(SmallPoses());
-  std::ofstream out(Path("cut.tum"));
-  size_t kept = 0;
-  for (std::string line; std::getline(in, line);) {
-    if (!line.empty() && line[0] != '#' && std::stod(line) > cut) break;
-    out << line << "\n";
-    ++kept;
-  }
-  out.close();
-  ASSERT_GT(kept, 10u);
+  WriteTumUntil(SmallPoses(), Path("cut.tum"), cut);
   const std::string cmd =
       "ingest " + SmallLog() + " --store " + Path("store") + " --poses " + Path("cut.tum");
   const auto first = Strata(cmd + " --version-every 2");

@@ -18,7 +18,21 @@ namespace fs = std::filesystem;
 namespace proto = strata::proto;
 using namespace strata::testing;
 
-class IngestResumeBadInput : public PerTestDir {};
+class IngestResumeBadInput : public PerTestDir {
+ protected:
+  /// `cmd` (an ingest into `store`) killed once the store holds two versions: the versions
+  /// the kill left if it landed between two of them (the log not complete), else none.
+  static VersionList KillBetweenVersions(const std::vector<std::string>& cmd,
+                                         const std::string& store) {
+    VersionList seen;
+    KillWhen(
+        Spawn(cmd), [&] { return StoreVersions(store).size() >= 2; }, std::chrono::milliseconds(0),
+        [&] { seen = StoreVersions(store); });
+    if (!seen.empty() && nlohmann::json::parse(seen.back().parameters).value("log_complete", false))
+      seen.clear();
+    return seen;
+  }
+};
 
 TEST_F(IngestResumeBadInput, APingLoggedLateAcrossAVersionBoundarySurvivesAResume) {
   // A ping logged 3 s late (its own timestamp, read after later pings) lands in a version
@@ -63,12 +77,8 @@ TEST_F(IngestResumeBadInput, AResumeWithOtherSettingsIsRefusedAndWritesNothing) 
     const std::vector<std::string> cmd = {"ingest",   SmallLog(),   "--store",         store,
                                           "--poses",  SmallPoses(), "--version-every", "2",
                                           "--weight", "0.5"};
-    VersionList seen;
-    KillWhen(
-        Spawn(cmd), [&] { return StoreVersions(store).size() >= 2; }, std::chrono::milliseconds(0),
-        [&] { seen = StoreVersions(store); });
-    if (seen.empty() || nlohmann::json::parse(seen.back().parameters).value("log_complete", false))
-      continue;  // the kill missed the window: try again
+    const VersionList seen = KillBetweenVersions(cmd, store);
+    if (seen.empty()) continue;  // the kill missed the window: try again
     const auto other = Strata("ingest " + SmallLog() + " --store " + store + " --poses " +
                               SmallPoses() + " --version-every 2");
     EXPECT_EQ(other.exit_code, 1) << other.out;
@@ -77,9 +87,7 @@ TEST_F(IngestResumeBadInput, AResumeWithOtherSettingsIsRefusedAndWritesNothing) 
         << other.out;
     EXPECT_NE(other.out.find("weight: 0.5 -> 1.0"), std::string::npos) << other.out;
     EXPECT_EQ(StoreVersions(store).size(), seen.size()) << "a refused resume wrote a version";
-    std::string line;
-    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
-    const auto same = Strata(line);
+    const auto same = Strata(CommandLine(cmd));
     ASSERT_EQ(same.exit_code, 0) << same.out;
     const auto after = StoreVersions(store);
     ASSERT_GT(after.size(), seen.size());
@@ -99,22 +107,10 @@ TEST_F(IngestResumeBadInput, AResumeThatFindsNoScanWithAPoseLeftReportsTheLogDon
     fs::copy_file(SmallPoses(), poses);
     const std::vector<std::string> cmd = {"ingest",  SmallLog(), "--store",         store,
                                           "--poses", poses,      "--version-every", "2"};
-    VersionList seen;
-    KillWhen(
-        Spawn(cmd), [&] { return StoreVersions(store).size() >= 2; }, std::chrono::milliseconds(0),
-        [&] { seen = StoreVersions(store); });
-    if (seen.empty() || nlohmann::json::parse(seen.back().parameters).value("log_complete", false))
-      continue;  // the kill missed the window: try again
-    std::ifstream in(SmallPoses());
-    std::ofstream out(poses, std::ios::trunc);
-    for (std::string line; std::getline(in, line);) {
-      if (!line.empty() && line[0] != '#' && std::stod(line) > seen.back().data_t1_s) break;
-      out << line << "\n";
-    }
-    out.close();
-    std::string line;
-    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
-    const auto again = Strata(line);
+    const VersionList seen = KillBetweenVersions(cmd, store);
+    if (seen.empty()) continue;  // the kill missed the window: try again
+    WriteTumUntil(SmallPoses(), poses, seen.back().data_t1_s);
+    const auto again = Strata(CommandLine(cmd));
     ASSERT_EQ(again.exit_code, 0) << again.out;
     EXPECT_NE(again.out.find("is already in the store"), std::string::npos) << again.out;
     EXPECT_EQ(StoreVersions(store).size(), seen.size()) << "a resume with nothing left wrote";

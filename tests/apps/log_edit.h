@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -53,6 +54,20 @@ inline std::vector<size_t> Pings(const Log& log) {
   for (size_t i = 0; i < log.records.size(); ++i)
     if (log.records[i].has_multibeam()) out.push_back(i);
   return out;
+}
+
+/// The poses of the TUM trajectory `from` up to time `t_max_s` written to `to`, comments kept.
+inline void WriteTumUntil(const std::filesystem::path& from, const std::filesystem::path& to,
+                          double t_max_s) {
+  std::ifstream in(from);
+  std::ofstream out(to, std::ios::trunc);
+  ASSERT_TRUE(in && out) << from << " -> " << to;
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty() && line[0] != '#' && std::stod(line) > t_max_s) break;
+    out << line << "\n";
+  }
+  out.close();
+  ASSERT_TRUE(out) << "cannot write " << to;
 }
 
 }  // namespace strata::testing

@@ -126,6 +126,13 @@ inline bool KillWhen(pid_t pid, const std::function<bool()>& ready, std::chrono:
   return true;
 }
 
+/// `args` as one command line for Strata() (arguments without spaces).
+inline std::string CommandLine(const std::vector<std::string>& args) {
+  std::string line;
+  for (const auto& a : args) line += (line.empty() ? "" : " ") + a;
+  return line;
+}
+
 /// The versions of a store (read-only), none if there is no store (yet).
 inline std::vector<mapping::VersionRecord> StoreVersions(const std::string& store) {
   if (!fs::exists(fs::path(store) / "store.sqlite")) return {};
@@ -234,9 +241,7 @@ inline bool KillAndResume(
         pid, [&] { return StoreVersions(store).size() >= kill_at; }, std::chrono::milliseconds(0),
         [&] { seen = StoreVersions(store); });
     if (!landed(seen)) continue;  // the kill missed the window: try again
-    std::string line;
-    for (const auto& a : cmd) line += (line.empty() ? "" : " ") + a;
-    const auto again = Strata(line);
+    const auto again = Strata(CommandLine(cmd));
     EXPECT_EQ(again.exit_code, 0) << again.out;
     if (again.exit_code != 0) return true;  // a kill landed; the resume failed
     ExpectStillThere(seen, store, "resumed");
