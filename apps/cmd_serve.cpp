@@ -26,7 +26,11 @@ void RegisterServeCommands(CLI::App& app) {
                     "refused");
   serve->add_option("--web", o->web_dir, "directory of the web app to serve at /");
   serve->add_option("--public-url", o->public_url,
-                    "base of the absolute URLs in TileJSON (default: http://<Host header>)");
+                    "base of the absolute URLs in TileJSON (default: http://<Host> for an "
+                    "allowed Host, else the bound address)");
+  serve->add_option("--allowed-host", o->allowed_hosts,
+                    "a Host header value (host:port) TileJSON URLs may be built from, besides "
+                    "the loopback names and the bound address (repeatable)");
   auto* cert = serve->add_option("--tls-cert", o->tls_cert_file,
                                  "PEM certificate chain: serve HTTPS and WSS (TLS 1.2+)");
   auto* key = serve->add_option("--tls-key", o->tls_key_file, "PEM private key of --tls-cert");

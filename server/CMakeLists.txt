@@ -29,6 +29,7 @@ target_link_libraries(strata_server_core
 if(NOT STRATA_FUZZ)
   add_library(strata_server STATIC
     src/tile_service.cpp
+    src/route_table.cpp
     src/handler.cpp
     src/api_routes.cpp
     src/server_state.cpp

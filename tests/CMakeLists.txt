@@ -61,8 +61,10 @@ strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_
   LIBS strata::server_core nlohmann_json::nlohmann_json)
 strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
-strata_test(server_test SOURCES server/handler_test.cpp
+strata_test(server_test SOURCES server/handler_test.cpp server/route_table_test.cpp
+  server/lru_cache_test.cpp
   LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
+target_include_directories(server_test PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 strata_test(client_test SOURCES clients/client_live_test.cpp
   LIBS strata::client strata::server strata::mapping strata::ingest strata::sim Boost::headers
        Boost::system Threads::Threads nlohmann_json::nlohmann_json)
@@ -71,6 +73,7 @@ add_dependencies(client_test strata)
 
 strata_test(server_live_test SOURCES server/server_live_test.cpp server/server_live_ws_test.cpp
   server/server_bad_input_test.cpp server/server_bad_input_ws_test.cpp server/server_tls_test.cpp
+  server/server_hardening_test.cpp
   LIBS strata::server strata::mapping strata::ingest strata::sim Boost::headers Boost::system
        OpenSSL::SSL Threads::Threads nlohmann_json::nlohmann_json)
 # The lanes' test compares AVX2 and scalar traversals bit for bit (see mapping/CMakeLists.txt).

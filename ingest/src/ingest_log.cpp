@@ -125,7 +125,9 @@ double Now() {
 Result<IngestSummary> IngestLog(const IngestOptions& o,
                                 const std::function<void(double)>& progress) {
   IngestSummary out;
-  const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
+  std::error_code size_ec;  // a FIFO or a device has none: LogReader::Open refuses it
+  uint64_t file_bytes = fs::file_size(o.log_path, size_ec);
+  if (size_ec) file_bytes = 0;
   // Pass 1: the log's SHA-256 (identity of the source) and its own pose records.
   std::vector<double> pose_t;
   std::vector<Pose> poses;

@@ -111,7 +111,9 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
   ScanPreparer prep(header, o.prep);
   auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader) return reader.error();
-  const uint64_t file_bytes = fs::exists(o.log_path) ? fs::file_size(o.log_path) : 0;
+  std::error_code size_ec;
+  uint64_t file_bytes = fs::file_size(o.log_path, size_ec);
+  if (size_ec) file_bytes = 0;
   // Aligned windows join the map in batches of batch_pings, as in a causal ingest; unlike
   // it, with the ray model always (the map is only aligned to), and with no batch cut at
   // version boundaries.

@@ -46,8 +46,11 @@ json VersionJson(const mapping::VersionRecord& v, bool full) {
 
 std::string BaseUrl(const HttpRequest& req, const HandlerContext& ctx) {
   if (!ctx.public_url.empty()) return ctx.public_url;
-  const std::string host = req.Header("host");
-  return "http://" + (host.empty() ? std::string("127.0.0.1") : host);
+  std::string host = req.Header("host");
+  for (char& c : host) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (const auto& allowed : ctx.allowed_hosts)
+    if (host == allowed) return (ctx.tls ? "https://" : "http://") + host;
+  return ctx.default_base;
 }
 
 }  // namespace
@@ -73,6 +76,8 @@ HttpResponse Site(const Call& c) {
   }
   return Json(j, "/api/v1/site");
 }
+
+namespace {
 
 HttpResponse TileJson(const Call& c, const std::string& layer) {
   const std::string route = "/tiles/" + layer + ".json";
@@ -102,17 +107,22 @@ HttpResponse TileJson(const Call& c, const std::string& layer) {
   return r;
 }
 
+}  // namespace
+
+HttpResponse DemTileJson(const Call& c) { return TileJson(c, "dem"); }
+HttpResponse MeshTileJson(const Call& c) { return TileJson(c, "mesh"); }
+
 HttpResponse Versions(const Call& c) {
   const std::string route = "/api/v1/versions";
   auto after = Int(c.target, "after");
   auto limit = Int(c.target, "limit");
-  if (!after) return ErrorResponse(400, after.error().message, route);
-  if (!limit) return ErrorResponse(400, limit.error().message, route);
+  if (!after) return ErrorResponse(after.error(), route);
+  if (!limit) return ErrorResponse(limit.error(), route);
   const int64_t n = limit->value_or(100);
   if (n < 1 || n > kMaxPageSize)
     return ErrorResponse(400, "limit must be 1.." + std::to_string(kMaxPageSize), route);
   auto vs = c.ctx.service->Versions(after->value_or(0), static_cast<int>(n));
-  if (!vs) return ErrorResponse(StatusOf(vs.error().code), vs.error().message, route);
+  if (!vs) return ErrorResponse(vs.error(), route);
   json list = json::array();
   for (const auto& v : *vs) list.push_back(VersionJson(v, false));
   json j = {{"versions", list}, {"latest", c.ctx.service->latest()}};
@@ -130,17 +140,19 @@ static Result<int64_t> IdSegment(const std::string& s) {
   return id;
 }
 
-HttpResponse Version(const Call& c, bool changes) {
+namespace {
+
+HttpResponse VersionOrChanges(const Call& c, bool changes) {
   const std::string route = changes ? "/api/v1/versions/{id}/changes" : "/api/v1/versions/{id}";
   auto id = IdSegment(c.target.segments[3]);
-  if (!id) return ErrorResponse(400, id.error().message, route);
+  if (!id) return ErrorResponse(id.error(), route);
   if (!changes) {
     auto v = c.ctx.service->Version(*id);
-    if (!v) return ErrorResponse(StatusOf(v.error().code), v.error().message, route);
+    if (!v) return ErrorResponse(v.error(), route);
     return Json(VersionJson(*v, true), route);
   }
   auto rows = c.ctx.service->Changes(*id);
-  if (!rows) return ErrorResponse(StatusOf(rows.error().code), rows.error().message, route);
+  if (!rows) return ErrorResponse(rows.error(), route);
   json changed = json::object(), removed = json::object();
   for (const auto& r : *rows) {
     json& list = r.removed ? removed[r.row.layer] : changed[r.row.layer];
@@ -149,6 +161,11 @@ HttpResponse Version(const Call& c, bool changes) {
   return Json({{"id", *id}, {"changed", changed}, {"removed", removed}}, route);
 }
 
+}  // namespace
+
+HttpResponse Version(const Call& c) { return VersionOrChanges(c, false); }
+HttpResponse Changes(const Call& c) { return VersionOrChanges(c, true); }
+
 HttpResponse Diff(const Call& c) {
   const std::string route = "/api/v1/diff";
   auto from = Int(c.target, "from");
@@ -156,7 +173,7 @@ HttpResponse Diff(const Call& c) {
   if (!from || !to || !*from || !*to)
     return ErrorResponse(400, "from and to (version ids) are required", route);
   auto d = c.ctx.service->Diff(**from, **to);
-  if (!d) return ErrorResponse(StatusOf(d.error().code), d.error().message, route);
+  if (!d) return ErrorResponse(d.error(), route);
   const auto& v = d->volumes;
   json tiles = json::array();
   for (const auto& t : d->changed_native) tiles.push_back({t.z, t.x, t.y});

@@ -2,6 +2,7 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <filesystem>
@@ -11,6 +12,7 @@
 
 #include "routes.h"
 #include "strata/server/request_target.h"
+#include "strata/server/route_table.h"
 
 namespace strata::server {
 namespace routes {
@@ -108,7 +110,7 @@ const char* ContentTypeOf(const std::string& ext) {
 /// A tile blob as a response: ETag, 304, caching, gzip where it pays.
 HttpResponse TileResponse(const Call& c, const Result<std::optional<Blob>>& blob, bool pinned,
                           bool compressible, const std::string& route) {
-  if (!blob) return ErrorResponse(StatusOf(blob.error().code), blob.error().message, route);
+  if (!blob) return ErrorResponse(blob.error(), route);
   HttpResponse r;
   r.route = route;
   const std::string cache = pinned ? "public, max-age=31536000, immutable"
@@ -139,10 +141,22 @@ HttpResponse TileResponse(const Call& c, const Result<std::optional<Blob>>& blob
   return r;
 }
 
+HttpResponse Healthz(const Call& c) {
+  return Json({{"status", "ok"}, {"latest_version", c.ctx.service->latest()}}, "/healthz");
+}
+
+HttpResponse MetricsText(const Call& c) {
+  HttpResponse r;
+  r.route = "/metrics";
+  r.headers.emplace_back("Content-Type", std::string(kMetricsContentType));
+  r.body = Text(c.ctx.metrics ? c.ctx.metrics->Text() : std::string());
+  return r;
+}
+
 HttpResponse DemTileRoute(const Call& c) {
   const std::string route = "/tiles/dem/{z}/{x}/{y}";
   auto t = ParseTileRoute(c.target);
-  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  if (!t) return ErrorResponse(t.error(), route);
   const std::string& ext = t->request.extension;
   const DemFormat f = ext == "png"   ? DemFormat::kPng
                       : ext == "tif" ? DemFormat::kGeoTiff
@@ -157,7 +171,7 @@ HttpResponse DemTileRoute(const Call& c) {
 HttpResponse MeshTileRoute(const Call& c) {
   const std::string route = "/tiles/mesh/{z}/{x}/{y}";
   auto t = ParseTileRoute(c.target);
-  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  if (!t) return ErrorResponse(t.error(), route);
   return TileResponse(
       c, c.ctx.service->MeshTile(t->request.tile, t->version.value_or(c.ctx.service->latest())),
       t->version.has_value(), false, route);
@@ -166,7 +180,7 @@ HttpResponse MeshTileRoute(const Call& c) {
 HttpResponse DiffTileRoute(const Call& c) {
   const std::string route = "/tiles/diff/{z}/{x}/{y}";
   auto t = ParseTileRoute(c.target);
-  if (!t) return ErrorResponse(StatusOf(t.error().code), t.error().message, route);
+  if (!t) return ErrorResponse(t.error(), route);
   const DiffFormat f = t->request.extension == "png" ? DiffFormat::kPng : DiffFormat::kF32;
   return TileResponse(c, c.ctx.service->DiffTile(t->request.tile, f, t->from, t->to), true,
                       f == DiffFormat::kF32, route);
@@ -181,9 +195,14 @@ HttpResponse StaticFile(const Call& c) {
   std::error_code ec;
   if (c.target.segments.empty() || fs::is_directory(p, ec)) p /= "index.html";
   if (!fs::is_regular_file(p, ec)) return ErrorResponse(404, "not found", route);
-  const auto size = fs::file_size(p, ec);
+  // A symbolic link is followed only to a file inside the web dir.
+  const fs::path root = fs::canonical(c.ctx.web_dir, ec);
+  const fs::path real = ec ? fs::path() : fs::canonical(p, ec);
+  if (ec || std::mismatch(root.begin(), root.end(), real.begin(), real.end()).first != root.end())
+    return ErrorResponse(404, "not found", route);
+  const auto size = fs::file_size(real, ec);
   if (ec || size > kMaxStaticFileBytes) return ErrorResponse(404, "not found", route);
-  std::ifstream in(p, std::ios::binary);
+  std::ifstream in(real, std::ios::binary);
   std::string data((std::istreambuf_iterator<char>(in)), {});
   HttpResponse r;
   r.route = route;
@@ -191,56 +210,6 @@ HttpResponse StaticFile(const Call& c) {
   r.headers.emplace_back("Cache-Control", "no-cache");
   r.body = Text(std::move(data));
   return r;
-}
-
-/// The route table: method, path pattern ("*" = any one segment), handler.
-struct Route {
-  const char* method;
-  std::vector<std::string_view> pattern;
-  std::function<HttpResponse(const Call&)> handle;
-  bool needs_read = true;
-};
-
-const std::vector<Route>& Routes() {
-  static const std::vector<Route> kRoutes = {
-      {"GET",
-       {"healthz"},
-       [](const Call& c) {
-         return Json({{"status", "ok"}, {"latest_version", c.ctx.service->latest()}}, "/healthz");
-       },
-       false},
-      {"GET",
-       {"metrics"},
-       [](const Call& c) {
-         HttpResponse r;
-         r.route = "/metrics";
-         r.headers.emplace_back("Content-Type", std::string(kMetricsContentType));
-         r.body = Text(c.ctx.metrics ? c.ctx.metrics->Text() : std::string());
-         return r;
-       }},
-      {"GET", {"api", "v1", "site"}, Site},
-      {"GET", {"tiles", "dem.json"}, [](const Call& c) { return TileJson(c, "dem"); }},
-      {"GET", {"tiles", "mesh.json"}, [](const Call& c) { return TileJson(c, "mesh"); }},
-      {"GET", {"api", "v1", "versions"}, Versions},
-      {"GET", {"api", "v1", "versions", "*"}, [](const Call& c) { return Version(c, false); }},
-      {"GET",
-       {"api", "v1", "versions", "*", "changes"},
-       [](const Call& c) { return Version(c, true); }},
-      {"GET", {"api", "v1", "diff"}, Diff},
-      {"GET", {"api", "v1", "verify"}, Verify},
-      {"GET", {"tiles", "dem", "*", "*", "*"}, DemTileRoute},
-      {"GET", {"tiles", "mesh", "*", "*", "*"}, MeshTileRoute},
-      {"GET", {"tiles", "diff", "*", "*", "*"}, DiffTileRoute},
-      {"POST", {"api", "v1", "ws-ticket"}, WsTicket, false},
-  };
-  return kRoutes;
-}
-
-bool MatchesPattern(const std::vector<std::string_view>& pattern, const Target& t) {
-  if (pattern.size() != t.segments.size()) return false;
-  for (size_t i = 0; i < pattern.size(); ++i)
-    if (pattern[i] != "*" && pattern[i] != t.segments[i]) return false;
-  return true;
 }
 
 void AddCommonHeaders(HttpResponse& r) {
@@ -253,11 +222,11 @@ void AddCommonHeaders(HttpResponse& r) {
 
 using namespace routes;
 
-int StatusOf(ErrorCode code) {
+int StatusOf(ErrorCode code, ErrorSubject subject) {
   switch (code) {
     case ErrorCode::kInvalidArgument:
     case ErrorCode::kTruncated:
-      return 400;
+      return subject == ErrorSubject::kUploadedContent ? 422 : 400;
     case ErrorCode::kNotFound:
       return 404;
     case ErrorCode::kConflict:
@@ -265,6 +234,7 @@ int StatusOf(ErrorCode code) {
     case ErrorCode::kUnsupported:
       return 415;
     case ErrorCode::kCorrupt:
+      return subject == ErrorSubject::kUploadedContent ? 422 : 500;
     case ErrorCode::kIo:
     case ErrorCode::kInternal:
       return 500;
@@ -276,8 +246,9 @@ HttpResponse ErrorResponse(int status, const std::string& message, const std::st
   static const std::map<int, const char*> kReasons = {
       {400, "bad request"},       {401, "unauthorized"},       {403, "forbidden"},
       {404, "not found"},         {405, "method not allowed"}, {409, "conflict"},
-      {413, "payload too large"}, {415, "unsupported"},        {431, "header too large"},
-      {500, "internal error"},    {503, "unavailable"}};
+      {413, "payload too large"}, {415, "unsupported"},        {422, "unprocessable"},
+      {426, "upgrade required"},  {431, "header too large"},   {500, "internal error"},
+      {501, "not implemented"},   {503, "unavailable"}};
   auto it = kReasons.find(status);
   HttpResponse r = Json({{"error",
                           {{"status", status},
@@ -286,6 +257,10 @@ HttpResponse ErrorResponse(int status, const std::string& message, const std::st
                         route, status);
   if (status == 401) r.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"strata\"");
   return r;
+}
+
+HttpResponse ErrorResponse(const Error& error, const std::string& route, ErrorSubject subject) {
+  return ErrorResponse(StatusOf(error.code, subject), error.message, route);
 }
 
 std::string_view ReasonPhrase(int status) {
@@ -322,12 +297,18 @@ std::string_view ReasonPhrase(int status) {
       return "Payload Too Large";
     case 415:
       return "Unsupported Media Type";
+    case 422:
+      return "Unprocessable Entity";
+    case 426:
+      return "Upgrade Required";
     case 429:
       return "Too Many Requests";
     case 431:
       return "Request Header Fields Too Large";
     case 500:
       return "Internal Server Error";
+    case 501:
+      return "Not Implemented";
     case 503:
       return "Service Unavailable";
     case 507:
@@ -373,56 +354,54 @@ std::optional<Principal> Authenticate(const HttpRequest& req, const HandlerConte
   return ctx.auth->Authorize(*token);
 }
 
-bool IsSlowRoute(const std::string& target) {
-  // The Diff, DiffTileRoute and Verify routes of Routes().
-  return target.starts_with("/api/v1/diff") || target.starts_with("/tiles/diff/") ||
-         target.starts_with("/api/v1/verify");
-}
-
-HttpResponse HandleRequest(const HttpRequest& req, HandlerContext& ctx) {
+HttpResponse Answer(const HttpRequest& req, const Resolution& res, HandlerContext& ctx) {
+  using Kind = Resolution::Kind;
   HttpResponse r;
-  auto target = ParseTarget(req.target);
-  if (!target) {
-    r = ErrorResponse(400, target.error().message, "unmatched");
-  } else if (req.method == "OPTIONS") {  // CORS preflight
-    r.status = 204;
-    r.route = "preflight";
-    r.headers.emplace_back("Access-Control-Allow-Methods", "GET, HEAD, POST, OPTIONS");
-    r.headers.emplace_back("Access-Control-Allow-Headers",
-                           "Authorization, If-None-Match, Content-Type");
-    r.headers.emplace_back("Access-Control-Max-Age", "86400");
-  } else {
-    const std::string method = req.method == "HEAD" ? "GET" : req.method;
-    const Route* found = nullptr;
-    bool path_known = false;
-    for (const auto& route : Routes()) {
-      if (!MatchesPattern(route.pattern, *target)) continue;
-      path_known = true;
-      if (method == route.method) {
-        found = &route;
-        break;
-      }
-    }
-    const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
-    // The web app's static files are open (they hold no data; its API calls carry the
-    // token), so a browser can load the app of a token-protected server.
-    if (found && found->needs_read) {
-      if (reads_need_token && !Authenticate(req, ctx)) {
+  // The method as echoed in errors: a method is a token of any length (RFC 9110 9.1).
+  const std::string method = req.method.substr(0, 16) + (req.method.size() > 16 ? "..." : "");
+  const std::string target = req.target.substr(0, 200);
+  switch (res.kind) {
+    case Kind::kBadTarget:
+      r = ErrorResponse(400, res.error, "unmatched");
+      break;
+    case Kind::kPreflight:  // CORS
+      r.status = 204;
+      r.route = "preflight";
+      r.headers.emplace_back("Access-Control-Allow-Methods", "GET, HEAD, POST, OPTIONS");
+      r.headers.emplace_back("Access-Control-Allow-Headers",
+                             "Authorization, If-None-Match, Content-Type");
+      r.headers.emplace_back("Access-Control-Max-Age", "86400");
+      break;
+    case Kind::kMethodNotAllowed:
+      r = ErrorResponse(405, method + " is not allowed on " + target, "unmatched");
+      break;
+    case Kind::kStatic:
+      // The web app's static files are open (they hold no data; its API calls carry the
+      // token), so a browser can load the app of a token-protected server (SECURITY.md).
+      r = StaticFile({req, ctx, res.target});
+      break;
+    case Kind::kNotFound:
+      r = ErrorResponse(404, "no route for " + method + " " + target, "unmatched");
+      break;
+    case Kind::kRoute: {
+      const Route& route = *res.route;
+      const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
+      if (route.access == Access::kRead && reads_need_token && !Authenticate(req, ctx)) {
         r = ErrorResponse(401, "this server needs a token to read", "unauthorized");
-        AddCommonHeaders(r);
-        return r;
+      } else if (!route.handle) {  // served by the HTTP session itself
+        r = route.body == BodyKind::kWebSocket
+                ? ErrorResponse(426, std::string(route.name) + " is a WebSocket route",
+                                std::string(route.name))
+                : ErrorResponse(
+                      405,
+                      method + " " + std::string(route.name) + " is served by the HTTP server only",
+                      std::string(route.name));
+        if (route.body == BodyKind::kWebSocket) r.headers.emplace_back("Upgrade", "websocket");
+      } else {
+        r = route.handle({req, ctx, res.target});
+        if (r.route.empty()) r.route = std::string(route.name);
       }
-    }
-    if (found) {
-      r = found->handle({req, ctx, *target});
-    } else if (path_known) {
-      r = ErrorResponse(405, req.method + " is not allowed on " + req.target.substr(0, 200),
-                        "unmatched");
-    } else if (method == "GET" && !ctx.web_dir.empty()) {
-      r = StaticFile({req, ctx, *target});
-    } else {
-      r = ErrorResponse(404, "no route for " + req.method + " " + req.target.substr(0, 200),
-                        "unmatched");
+      break;
     }
   }
   AddCommonHeaders(r);
@@ -431,6 +410,10 @@ HttpResponse HandleRequest(const HttpRequest& req, HandlerContext& ctx) {
     r.body.reset();
   }
   return r;
+}
+
+HttpResponse HandleRequest(const HttpRequest& req, HandlerContext& ctx) {
+  return Answer(req, Resolve(req.method, req.target, !ctx.web_dir.empty()), ctx);
 }
 
 }  // namespace strata::server

@@ -1,6 +1,13 @@
 /// @file lru_cache.h
 /// @brief Internal: a thread-safe least-recently-used cache of shared immutable values,
 /// bounded by their total size in bytes.
+///
+/// The size counted is what the entries take of the heap: the value's bytes, and for
+/// every entry its list node, its index node and bucket, its key's characters (held
+/// twice: in the node and in the index), the value's control block and the allocator's
+/// header on each allocation (tests/server/lru_cache_test.cpp measures it against
+/// glibc's own count). Counting only the value and the key let a cache of many small
+/// entries (row look-ups of tiles outside the site) take 3.5 times its bound.
 #pragma once
 
 #include <list>
@@ -19,8 +26,9 @@ class LruCache {
   std::shared_ptr<const std::string> Get(const std::string& key) {
     return std::static_pointer_cast<const std::string>(Find(key));
   }
+  /// `value` should come from std::make_shared (one allocation for it and its count).
   void Put(const std::string& key, std::shared_ptr<const std::string> value) {
-    const size_t cost = value->size() + key.size() + 64;
+    const size_t cost = kSharedString + HeapBytes(*value);
     Insert(key, std::move(value), cost);
   }
   /// Any other value, with its size given by the caller. The caller uses one type per key.
@@ -30,11 +38,15 @@ class LruCache {
   }
   template <class T>
   void PutObject(const std::string& key, std::shared_ptr<const T> value, size_t cost) {
-    Insert(key, std::move(value), cost + key.size() + 64);
+    Insert(key, std::move(value), cost + kMallocHeader + 16 + sizeof(T));
   }
   size_t bytes() const {
     std::lock_guard lock(mu_);
     return bytes_;
+  }
+  size_t entries() const {
+    std::lock_guard lock(mu_);
+    return index_.size();
   }
 
  private:
@@ -43,6 +55,25 @@ class LruCache {
     std::shared_ptr<const void> value;
     size_t cost;
   };
+  using Order = std::list<Entry>;
+  using Index = std::unordered_map<std::string, Order::iterator>;
+
+  /// glibc malloc's header and rounding on each allocation, on average (64-bit).
+  static constexpr size_t kMallocHeader = 16;
+  /// A std::string's characters on the heap (none while they fit its inline buffer).
+  static size_t HeapBytes(const std::string& s) {
+    return s.capacity() > 15 ? s.capacity() + 1 + kMallocHeader : 0;
+  }
+  /// A value string made by make_shared: its control block, the string, one header.
+  static constexpr size_t kSharedString = 16 + sizeof(std::string) + kMallocHeader;
+  /// What an entry costs besides its value: the list node (two links and the Entry), the
+  /// index node (next link, cached hash, key, iterator), a bucket, the key's characters
+  /// twice.
+  static size_t EntryOverhead(const std::string& key) {
+    return (2 * sizeof(void*) + sizeof(Entry) + kMallocHeader) +
+           (2 * sizeof(void*) + sizeof(std::string) + sizeof(Order::iterator) + kMallocHeader) +
+           sizeof(void*) + 2 * HeapBytes(key);
+  }
 
   std::shared_ptr<const void> Find(const std::string& key) {
     std::lock_guard lock(mu_);
@@ -53,6 +84,7 @@ class LruCache {
   }
 
   void Insert(const std::string& key, std::shared_ptr<const void> value, size_t cost) {
+    cost += EntryOverhead(key);
     if (cost > max_bytes_) return;
     std::lock_guard lock(mu_);
     if (auto it = index_.find(key); it != index_.end()) {
@@ -73,8 +105,8 @@ class LruCache {
   const size_t max_bytes_;
   mutable std::mutex mu_;
   size_t bytes_ = 0;
-  std::list<Entry> order_;
-  std::unordered_map<std::string, std::list<Entry>::iterator> index_;
+  Order order_;
+  Index index_;
 };
 
 }  // namespace strata::server

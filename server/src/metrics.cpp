@@ -108,6 +108,7 @@ void Metrics::AddPendingIngests(int64_t delta) {
 void Metrics::AddSlowRequests(int64_t delta) {
   std::lock_guard lock(mutex_);
   slow_requests_ += delta;
+  if (delta > 0) slow_requests_total_ += static_cast<uint64_t>(delta);
 }
 
 std::string Metrics::Text() const {
@@ -164,6 +165,9 @@ std::string Metrics::Text() const {
   Family(out, "strata_slow_requests", "gauge",
          "Diff and verify requests taken on and not yet answered.");
   out += "strata_slow_requests " + std::to_string(slow_requests_) + "\n";
+  Family(out, "strata_slow_requests_total", "counter",
+         "Requests of slow routes (diff, diff tiles, verify) taken on for the worker pool.");
+  out += "strata_slow_requests_total " + std::to_string(slow_requests_total_) + "\n";
   return out;
 }
 

@@ -1,6 +1,6 @@
 /// @file routes.h
-/// @brief Internal: what the request handler's route functions share (handler.cpp has the
-/// route table and the tile routes, api_routes.cpp the JSON API routes).
+/// @brief Internal: what the request handler's route functions share (route_table.cpp has
+/// the route table, handler.cpp the tile routes, api_routes.cpp the JSON API routes).
 #pragma once
 
 #include <memory>
@@ -26,11 +26,20 @@ HttpResponse Json(const nlohmann::json& j, const std::string& route, int status 
 /// A decimal query parameter; nullopt if absent. kInvalidArgument if not a number.
 Result<std::optional<int64_t>> Int(const Target& t, const char* key);
 
-// The JSON API routes (api_routes.cpp).
+// The handlers of the route table (route_table.cpp). Each answers its own route only.
+// Health, metrics and the tile routes (handler.cpp):
+HttpResponse Healthz(const Call& c);
+HttpResponse MetricsText(const Call& c);
+HttpResponse DemTileRoute(const Call& c);
+HttpResponse MeshTileRoute(const Call& c);
+HttpResponse DiffTileRoute(const Call& c);
+// The JSON API routes (api_routes.cpp):
 HttpResponse Site(const Call& c);
-HttpResponse TileJson(const Call& c, const std::string& layer);
+HttpResponse DemTileJson(const Call& c);
+HttpResponse MeshTileJson(const Call& c);
 HttpResponse Versions(const Call& c);
-HttpResponse Version(const Call& c, bool changes);
+HttpResponse Version(const Call& c);
+HttpResponse Changes(const Call& c);
 HttpResponse Diff(const Call& c);
 HttpResponse Verify(const Call& c);
 HttpResponse WsTicket(const Call& c);

@@ -190,12 +190,7 @@ void SharedState::IngestLoop() {
     HttpResponse res;
     if (!r) {
       // The log's own faults are the client's (422); a second writer is a conflict.
-      const int status = r.error().code == ErrorCode::kCorrupt ||
-                                 r.error().code == ErrorCode::kTruncated ||
-                                 r.error().code == ErrorCode::kInvalidArgument
-                             ? 422
-                             : StatusOf(r.error().code);
-      res = ErrorResponse(status, r.error().message, "/api/v1/ingest");
+      res = ErrorResponse(r.error(), "/api/v1/ingest", ErrorSubject::kUploadedContent);
       metrics.IncIngest("error");
     } else {
       nlohmann::json j = {{"versions", r->versions},

@@ -63,6 +63,10 @@ Result<std::string> Encode(const mapping::DemTile& t, DemFormat f, mapping::DemE
 
 }  // namespace
 
+bool LayerBounds::Serves(const TileId& t) const {
+  return t.z >= 0 && t.z <= native_zoom && Inside(t);
+}
+
 bool LayerBounds::Inside(const TileId& t) const {
   if (!any || t.z < 0) return false;
   const mapping::MercatorRect b = mapping::TileBounds(t);
@@ -216,6 +220,8 @@ struct TileService::Impl {
 };
 
 TileService::TileService(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+size_t TileService::cache_bytes() const { return impl_->cache.bytes(); }
+size_t TileService::cache_entries() const { return impl_->cache.entries(); }
 TileService::~TileService() = default;
 
 Result<std::unique_ptr<TileService>> TileService::Open(const std::string& dir,
@@ -298,7 +304,7 @@ Result<std::optional<Blob>> TileService::DemTile(const TileId& id, DemFormat for
                                                  mapping::DemEncoding encoding,
                                                  int64_t version) const {
   if (auto r = impl_->CheckVersion(version); !r) return r.error();
-  if (!Bounds("dem").Inside(id)) return std::optional<Blob>();
+  if (!Bounds("dem").Serves(id)) return std::optional<Blob>();  // no look-up, nothing cached
   std::string data;
   auto ref = impl_->Resolve("dem", id, version, &data);
   if (!ref) return ref.error();
@@ -326,6 +332,10 @@ Result<std::optional<Blob>> TileService::DemTile(const TileId& id, DemFormat for
 
 Result<std::optional<Blob>> TileService::MeshTile(const TileId& id, int64_t version) const {
   if (auto r = impl_->CheckVersion(version); !r) return r.error();
+  // Outside the footprint and the zooms that have mesh tiles there is no row to look up,
+  // and nothing is cached for it (the probe filled the cache with random coordinates).
+  const LayerBounds mesh = Bounds("mesh");
+  if (!mesh.Serves(id) || id.z < mesh.min_zoom) return std::optional<Blob>();
   std::string data;
   auto ref = impl_->Resolve("mesh", id, version, &data);
   if (!ref) return ref.error();
@@ -349,7 +359,7 @@ Result<std::optional<Blob>> TileService::DiffTile(const TileId& id, DiffFormat f
                                                   int64_t to) const {
   for (int64_t v : {from, to})
     if (auto r = impl_->CheckVersion(v); !r) return r.error();
-  if (!Bounds("dem").Inside(id)) return std::optional<Blob>();
+  if (!Bounds("dem").Serves(id)) return std::optional<Blob>();
   auto ra = impl_->Resolve("dem", id, from, nullptr);
   if (!ra) return ra.error();
   auto rb = impl_->Resolve("dem", id, to, nullptr);

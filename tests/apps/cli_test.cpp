@@ -1,6 +1,7 @@
 // The strata CLI as a user runs it: exit codes, messages, counts.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 #include "run_strata.h"
@@ -75,6 +76,21 @@ TEST_F(Cli, CorruptLogIsADataErrorWithOneLineNamingTheOffset) {
   EXPECT_EQ(skip.exit_code, 0) << skip.out;
   EXPECT_NE(skip.out.find("skipped"), std::string::npos) << skip.out;
   EXPECT_EQ(Strata("log info " + Path("missing.slog")).exit_code, 1);
+}
+
+TEST_F(Cli, ALogThatIsNoRegularFileIsADataErrorSayingWhatItIs) {
+  // The probe: `strata ingest /dev/zero` and a FIFO answered "internal error".
+  ASSERT_EQ(::mkfifo(Path("pipe.slog").c_str(), 0600), 0);
+  for (const auto& [log, what] : {std::pair<std::string, std::string>{"/dev/zero", "a device"},
+                                  {Path("pipe.slog"), "a FIFO"}}) {
+    for (const std::string& cmd :
+         {"ingest " + log + " --store " + Path("store"), "log info " + log}) {
+      const auto r = Strata(cmd);
+      EXPECT_EQ(r.exit_code, 1) << cmd << ": " << r.out;
+      EXPECT_NE(r.out.find(what), std::string::npos) << cmd << ": " << r.out;
+      EXPECT_EQ(r.out.find("internal error"), std::string::npos) << cmd << ": " << r.out;
+    }
+  }
 }
 
 TEST_F(Cli, LogCatPrintsOneJsonObjectPerRecord) {

@@ -61,6 +61,8 @@ class HandlerTest : public ::testing::Test {
     ctx_.auth = &auth_;
     ctx_.tickets = &tickets_;
     ctx_.metrics = &metrics_;
+    ctx_.allowed_hosts = {"example.test:8080"};
+    ctx_.default_base = "http://10.0.0.7:8080";
     const LayerBounds b = service_->Bounds("dem");
     ASSERT_TRUE(b.any);
     double mx = 0, my = 0;
@@ -124,6 +126,25 @@ TEST_F(HandlerTest, SiteAndTileJson) {
   EXPECT_EQ(Get("/tiles/dem.json?encoding=lerc").status, 400);
 }
 
+TEST_F(HandlerTest, TileJsonUrlsNameOnlyAConfiguredHost) {
+  // A Host the server was not given is not advertised (a cache in front of the server
+  // would keep it for everyone): the bound address instead. Host compares in any case.
+  for (const char* host : {"evil.example", "example.test:8081", "example.test"}) {
+    HttpRequest r{"GET", "/tiles/mesh.json", {{"host", host}}};
+    const json tj = json::parse(*HandleRequest(r, ctx_).body);
+    EXPECT_EQ(tj["tiles"][0], "http://10.0.0.7:8080/tiles/mesh/{z}/{x}/{y}.glb") << host;
+  }
+  HttpRequest upper{"GET", "/tiles/mesh.json", {{"host", "EXAMPLE.test:8080"}}};
+  EXPECT_EQ(json::parse(*HandleRequest(upper, ctx_).body)["tiles"][0],
+            "http://example.test:8080/tiles/mesh/{z}/{x}/{y}.glb");
+  ctx_.tls = true;
+  EXPECT_EQ(json::parse(*HandleRequest(upper, ctx_).body)["tiles"][0],
+            "https://example.test:8080/tiles/mesh/{z}/{x}/{y}.glb");
+  ctx_.public_url = "https://maps.example.org/strata";
+  EXPECT_EQ(json::parse(*HandleRequest(upper, ctx_).body)["tiles"][0],
+            "https://maps.example.org/strata/tiles/mesh/{z}/{x}/{y}.glb");
+}
+
 TEST_F(HandlerTest, TilesArePinnedOrLatestWithEtagsAnd304) {
   const std::string path = TilePath(centre_, "f32");
   HttpResponse v1 = Get(path + "?v=1"), latest = Get(path);
@@ -182,6 +203,34 @@ TEST_F(HandlerTest, FloatTilesAreGzippedWhenAccepted) {
   EXPECT_EQ(inflate(&z, Z_FINISH), Z_STREAM_END);
   inflateEnd(&z);
   EXPECT_TRUE(out == *plain.body);
+}
+
+TEST_F(HandlerTest, TilesOutsideTheSiteAreAnsweredWithoutTouchingTheCache) {
+  // The probe's 2.9 M random mesh requests each left a row look-up in the cache.
+  ASSERT_EQ(Get(TilePath(centre_, "png")).status, 200);
+  const size_t bytes = service_->cache_bytes(), entries = service_->cache_entries();
+  const int z = centre_.z;
+  for (int i = 0; i < 2000; ++i) {
+    const int x = (centre_.x + 1000 + 7919 * i) % (1 << z),
+              y = (centre_.y + 500 + 104729 * i) % (1 << z);
+    EXPECT_EQ(Get("/tiles/mesh/" + std::to_string(z) + "/" + std::to_string(x) + "/" +
+                  std::to_string(y) + ".glb")
+                  .status,
+              204);
+    EXPECT_EQ(Get("/tiles/dem/" + std::to_string(z) + "/" + std::to_string(x) + "/" +
+                  std::to_string(y) + ".png")
+                  .status,
+              204);
+  }
+  // Deeper than the native zoom, inside the footprint: no tile either.
+  for (int dz = 1; dz <= 5; ++dz) {
+    const std::string t = std::to_string(z + dz) + "/" + std::to_string(centre_.x << dz) + "/" +
+                          std::to_string(centre_.y << dz);
+    EXPECT_EQ(Get("/tiles/dem/" + t + ".png").status, 204) << t;
+    EXPECT_EQ(Get("/tiles/mesh/" + t + ".glb").status, 204) << t;
+  }
+  EXPECT_EQ(service_->cache_bytes(), bytes);
+  EXPECT_EQ(service_->cache_entries(), entries);
 }
 
 TEST_F(HandlerTest, OutsideTheBoundsIs204AndJunkIs400) {

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -128,6 +129,20 @@ uint64_t LogReader::offset() const { return window_->offset(); }
 
 Result<std::unique_ptr<LogReader>> LogReader::Open(const std::string& path,
                                                    LogReaderOptions options) {
+  // A log is a file: it is read more than once and its size is its progress. A FIFO or a
+  // device (/dev/zero) would be read once, or forever.
+  std::error_code ec;
+  const auto type = std::filesystem::status(path, ec).type();
+  if (!ec && type != std::filesystem::file_type::regular) {
+    const char* what =
+        type == std::filesystem::file_type::directory ? "a directory"
+        : type == std::filesystem::file_type::fifo    ? "a FIFO (pipe)"
+        : type == std::filesystem::file_type::character || type == std::filesystem::file_type::block
+            ? "a device"
+            : "not a regular file";
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "log '" + path + "' is " + what + ": a log must be a regular file");
+  }
   auto in = std::make_unique<std::ifstream>(path, std::ios::binary);
   if (!*in) {
     return MakeError(ErrorCode::kIo,

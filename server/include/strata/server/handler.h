@@ -14,6 +14,7 @@
 
 #include "strata/server/auth.h"
 #include "strata/server/metrics.h"
+#include "strata/server/route_table.h"
 #include "strata/server/tile_service.h"
 
 namespace strata::server {
@@ -42,20 +43,27 @@ struct HandlerContext {
   const Auth* auth = nullptr;  ///< null: reads open, no tokens
   TicketBook* tickets = nullptr;
   Metrics* metrics = nullptr;
-  std::string web_dir;     ///< static files of the web app ("" = none)
-  std::string public_url;  ///< base of absolute URLs ("" = http://<Host>)
+  std::string web_dir;  ///< static files of the web app ("" = none)
+  /// Base of absolute URLs (TileJSON's tile URLs). "" = "<scheme>://<Host>" when the
+  /// request's Host is one of `allowed_hosts`, else `default_base`: a client never makes
+  /// the server advertise a host it was not configured with (to a cache in front of it).
+  std::string public_url;
+  std::vector<std::string> allowed_hosts;  ///< lower case "host:port"
+  std::string default_base = "http://127.0.0.1";
+  bool tls = false;  ///< the scheme of Host-based URLs: https
   /// Immutable caching for version-pinned responses, seconds; `latest` gets short_max_age.
   int short_max_age_s = 5;
 };
 
-/// Answers one request. Never throws for bad input: 4xx with a JSON error body
-/// ({"error": {"status", "code", "message"}}).
+/// Answers one request: Resolve (route_table.h), then Answer. Never throws for bad
+/// input: 4xx with a JSON error body ({"error": {"status", "code", "message"}}).
 HttpResponse HandleRequest(const HttpRequest& request, HandlerContext& context);
 
-/// Whether the route of `target` can take seconds the first time (it reconstructs
-/// versions or hashes every row: diffs, diff tiles, verification), so that the server
-/// runs it off its I/O threads. A prefix test, cheap enough for every request.
-bool IsSlowRoute(const std::string& target);
+/// Answers a request already resolved against the route table (the HTTP session resolves
+/// once, to pick the thread, the body and the cache, then answers with this): the route's
+/// access check, then its handler; the errors of a target that matched no route.
+HttpResponse Answer(const HttpRequest& request, const Resolution& resolution,
+                    HandlerContext& context);
 
 /// The role a request's credentials carry (Authorization: Bearer), nullopt if none or
 /// invalid. Used for the routes the handler does not serve itself (POST ingest, WS).
@@ -70,9 +78,16 @@ std::string SerializeHead(const HttpResponse& response, bool keep_alive);
 /// HTTP's reason phrase for a status, as Beast spells it ("<unknown-status>" if none).
 std::string_view ReasonPhrase(int status);
 
+/// Whose bytes an Error is about, for its status: the request's own (target, query,
+/// headers: 400 when malformed) or the content of an uploaded log (422 when malformed).
+enum class ErrorSubject { kRequest, kUploadedContent };
+
 /// A JSON error response.
 HttpResponse ErrorResponse(int status, const std::string& message, const std::string& route);
+/// The JSON error response of an Error: its status by StatusOf, its message.
+HttpResponse ErrorResponse(const Error& error, const std::string& route,
+                           ErrorSubject subject = ErrorSubject::kRequest);
 /// The HTTP status of an ErrorCode (the one place they are mapped).
-int StatusOf(ErrorCode code);
+int StatusOf(ErrorCode code, ErrorSubject subject = ErrorSubject::kRequest);
 
 }  // namespace strata::server

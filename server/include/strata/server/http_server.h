@@ -12,6 +12,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "strata/result.h"
 
@@ -23,7 +24,11 @@ struct ServerOptions {
   int threads = 2;
   std::string auth_file;   ///< tokens.json (auth.h); "" = reads open, ingest refused
   std::string web_dir;     ///< static web app; "" = none
-  std::string public_url;  ///< base of absolute URLs in TileJSON; "" = from Host
+  std::string public_url;  ///< base of absolute URLs in TileJSON; "" = from an allowed Host
+  /// Host header values ("host:port", any case) that absolute URLs may be built from when
+  /// `public_url` is empty, besides the loopback names and the bound address at the bound
+  /// port; another Host gets URLs at the bound address (127.0.0.1 for a wildcard bind).
+  std::vector<std::string> allowed_hosts;
   /// TLS (HTTPS and WSS on the bound port, TLS 1.2 or later): a PEM certificate chain and
   /// its PEM private key, both or neither. "" = plain HTTP.
   std::string tls_cert_file, tls_key_file;

@@ -14,6 +14,8 @@
 ///                                                         being ingested)
 ///   - strata_slow_requests                                gauge (diff and verify
 ///                                                         requests being worked on)
+///   - strata_slow_requests_total                          counter (requests of slow
+///                                                         routes taken on for the pool)
 ///
 /// Labels must have bounded cardinality: `route` is a route template such as
 /// "/tiles/dem/{z}/{x}/{y}" (never a raw path; unmatched requests use a fixed label
@@ -87,6 +89,7 @@ class Metrics {
   double ingest_lag_s_ = 0;                           // guarded by mutex_
   int64_t ingests_pending_ = 0;                       // guarded by mutex_
   int64_t slow_requests_ = 0;                         // guarded by mutex_
+  uint64_t slow_requests_total_ = 0;                  // guarded by mutex_
 };
 
 }  // namespace strata::server

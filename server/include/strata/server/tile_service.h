@@ -43,8 +43,12 @@ struct LayerBounds {
   int min_zoom = 0, native_zoom = 0;
   mapping::MercatorRect mercator;
   double west = 0, south = 0, east = 0, north = 0;  ///< degrees
-  /// Whether a tile is inside the bounds (any zoom): it is then served whole.
+  /// Whether a tile is inside the bounds (any zoom).
   bool Inside(const mapping::TileId& t) const;
+  /// Whether a tile is served: inside the bounds at a zoom no deeper than the native one
+  /// (it is then served whole). Any other tile is answered 204 without a store look-up
+  /// or a cache entry.
+  bool Serves(const mapping::TileId& t) const;
 };
 
 enum class DemFormat { kPng, kGeoTiff, kF32 };
@@ -87,7 +91,8 @@ class TileService {
   /// Errors: kNotFound (version), kCorrupt (a stored row).
   Result<std::optional<Blob>> DemTile(const mapping::TileId& id, DemFormat format,
                                       mapping::DemEncoding encoding, int64_t version) const;
-  /// A mesh tile (GLB) as of `version`; nullopt where there is none.
+  /// A mesh tile (GLB) as of `version`; nullopt where there is none, and at once (no
+  /// look-up) outside the mesh footprint and zooms.
   Result<std::optional<Blob>> MeshTile(const mapping::TileId& id, int64_t version) const;
   /// Height change from `from` to `to` in a DEM tile: float32 (to - from, NaN where not
   /// observed in both) or a colour PNG (DiffColour). nullopt outside the bounds.
@@ -98,6 +103,9 @@ class TileService {
   Result<DiffReport> Diff(int64_t from, int64_t to) const;
   /// The hash chain, tile hashes and signatures (verify.h).
   mapping::VerifyReport Verify() const;
+  /// The tile cache's size as counted against ServiceConfig::cache_bytes, and its entries.
+  size_t cache_bytes() const;
+  size_t cache_entries() const;
 
  private:
   struct Impl;

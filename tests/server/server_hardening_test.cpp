@@ -1,0 +1,163 @@
+// The adversarial probe's findings (issue 36; tests/BAD_INPUTS.md, "Server: the probe"),
+// each against the real server over 127.0.0.1: the request is classified by the route it
+// dispatches to, framing the specification forbids is refused, and errors stay short.
+#include <fstream>
+#include <regex>
+
+#include "bad_input_server.h"
+
+namespace strata::server::live {
+namespace {
+
+/// The value of an unlabelled series in a /metrics text.
+int64_t Series(const std::string& text, const std::string& name) {
+  std::smatch m;
+  if (!std::regex_search(text, m, std::regex("\n" + name + " ([0-9]+)"))) return -1;
+  return std::stoll(m[1]);
+}
+
+TEST_F(BadInput, PercentEncodedSlowRoutesRunOnThePool) {
+  auto server = Start();
+  ASSERT_TRUE(server);
+  Client c(server->port());
+  const int64_t before = Series(c.Get("/metrics").body(), "strata_slow_requests_total");
+  ASSERT_GE(before, 0);
+  // Routing decodes the path; the choice of thread follows the same decoded route (it
+  // read the raw prefix before: these three ran on the I/O threads, past the cap).
+  const std::vector<std::string> slow = {"/api/v1/%76erify", "/api/v1/d%69ff?from=1&to=1",
+                                         "/tiles/%64iff/0/0/0.png?from=1&to=1", "/api/v1/verify"};
+  for (const auto& t : slow) {
+    const Response r = c.Get(t);
+    EXPECT_LT(r.result_int(), 500) << t << ": " << r.body();
+  }
+  EXPECT_EQ(Series(c.Get("/metrics").body(), "strata_slow_requests_total"),
+            before + static_cast<int64_t>(slow.size()));
+  // A fast route, encoded, is not sent there.
+  EXPECT_EQ(c.Get("/%68ealthz").result_int(), 200);
+  EXPECT_EQ(Series(c.Get("/metrics").body(), "strata_slow_requests_total"),
+            before + static_cast<int64_t>(slow.size()));
+}
+
+TEST_F(BadInput, ErrorsNeverEchoALongMethodWhole) {
+  auto server = Start();
+  ASSERT_TRUE(server);
+  for (const char* target : {"/healthz", "/no/such/route"}) {
+    Client c(server->port());
+    c.WriteRaw(std::string(15000, 'M') + " " + target + " HTTP/1.1\r\nHost: x\r\n\r\n");
+    const Response r = c.Read();
+    EXPECT_TRUE(r.result_int() == 405 || r.result_int() == 404) << r.result_int();
+    EXPECT_LT(r.body().size(), 400u) << r.body().substr(0, 300);
+    ErrorOf(r);
+  }
+}
+
+/// The answer to raw request bytes on a new connection, and whether the server then
+/// closed it (nothing more is read from it, so a body can never become a request).
+std::pair<Response, bool> RawExchange(uint16_t port, const std::string& bytes) {
+  Client c(port);
+  c.WriteRaw(bytes);
+  Response r = c.Read();
+  return {r, c.ReadEnd() == net::error::eof};
+}
+
+TEST_F(BadInput, TransferEncodingsOtherThanAFinalChunkedAreRefusedAndTheConnectionClosed) {
+  auto server = Start();
+  ASSERT_TRUE(server);
+  // The body is a whole request: read as one (the probe's finding), it would be answered.
+  const std::string smuggled = "GET /api/v1/verify HTTP/1.1\r\nHost: x\r\n\r\n";
+  for (const char* te : {"xchunked", "chunked, identity", "identity", "chunked, chunked"}) {
+    const auto [r, closed] = RawExchange(
+        server->port(),
+        std::string("POST /api/v1/ws-ticket HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: ") + te +
+            "\r\n\r\n" + smuggled);
+    EXPECT_EQ(r.result_int(), 400) << te << ": " << r.body();
+    EXPECT_FALSE(r.keep_alive()) << te;
+    EXPECT_TRUE(closed) << te << ": the connection stayed open";
+    ErrorOf(r);
+  }
+  {  // A coding this server does not implement, before a final chunked: 501.
+    const auto [r, closed] = RawExchange(server->port(),
+                                         "POST /api/v1/ws-ticket HTTP/1.1\r\nHost: "
+                                         "x\r\nTransfer-Encoding: gzip, chunked\r\n\r\n0\r\n\r\n");
+    EXPECT_EQ(r.result_int(), 501) << r.body();
+    EXPECT_TRUE(closed);
+  }
+  {  // Transfer-Encoding in HTTP/1.0: faulty framing.
+    const auto [r, closed] = RawExchange(
+        server->port(), "GET /healthz HTTP/1.0\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n");
+    EXPECT_EQ(r.result_int(), 400) << r.body();
+    EXPECT_TRUE(closed);
+  }
+  {  // A malformed chunk size: 400 with a JSON error, not a silent close.
+    const auto [r, closed] =
+        RawExchange(server->port(),
+                    "POST /api/v1/ws-ticket HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: "
+                    "chunked\r\n\r\nzz\r\nab\r\n0\r\n\r\n");
+    EXPECT_EQ(r.result_int(), 400) << r.body();
+    EXPECT_NE(ErrorOf(r)["message"].get<std::string>().find("malformed body"), std::string::npos);
+    EXPECT_TRUE(closed);
+  }
+  // chunked alone (any case) is read as it should be.
+  Client ok(server->port());
+  ok.WriteRaw("GET /healthz HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: Chunked\r\n\r\n0\r\n\r\n");
+  EXPECT_EQ(ok.Read().result_int(), 200);
+  EXPECT_EQ(ok.Get("/healthz").result_int(), 200);  // and the connection kept
+}
+
+TEST_F(BadInput, AnHttp11RequestNeedsExactlyOneHost) {
+  auto server = Start();
+  ASSERT_TRUE(server);
+  for (const std::string& head : std::vector<std::string>{
+           "GET /healthz HTTP/1.1\r\n", "GET /healthz HTTP/1.1\r\nHost: a\r\nHost: b\r\n",
+           "GET /healthz HTTP/1.0\r\nHost: a\r\nHost: a\r\n"}) {
+    const auto [r, closed] = RawExchange(server->port(), head + "\r\n");
+    EXPECT_EQ(r.result_int(), 400) << head;
+    EXPECT_NE(ErrorOf(r)["message"].get<std::string>().find("Host"), std::string::npos);
+    EXPECT_TRUE(closed);
+  }
+  // HTTP/1.0 may leave Host out.
+  EXPECT_EQ(RawExchange(server->port(), "GET /healthz HTTP/1.0\r\n\r\n").first.result_int(), 200);
+}
+
+TEST_F(BadInput, TileJsonNeverAdvertisesAHostTheServerWasNotGiven) {
+  ServerOptions o;
+  o.allowed_hosts = {"Maps.Example.org:8443"};
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  Client c(server->port());
+  const std::string port = std::to_string(server->port());
+  auto tiles_url = [&](const std::string& host) {
+    const Response r = c.Get("/tiles/dem.json", {{"Host", host}});
+    return json::parse(r.body()).at("tiles").at(0).get<std::string>();
+  };
+  const std::string bound = "http://127.0.0.1:" + port + "/tiles/dem/";
+  EXPECT_EQ(tiles_url("attacker.example").rfind(bound, 0), 0u) << tiles_url("attacker.example");
+  EXPECT_EQ(tiles_url("localhost:" + port).rfind("http://localhost:" + port + "/", 0), 0u);
+  EXPECT_EQ(tiles_url("maps.example.org:8443").rfind("http://maps.example.org:8443/", 0), 0u);
+}
+
+TEST_F(BadInput, StaticFilesFollowNoSymlinkOutOfTheWebDir) {
+  const fs::path web = root_ / "symlinks" / "web", outside = root_ / "symlinks" / "secret.txt";
+  fs::create_directories(web / "assets");
+  std::ofstream(outside) << "secret";
+  std::ofstream(web / "assets" / "app.js") << "app";
+  fs::create_symlink(outside, web / "leak.txt");
+  fs::create_directory_symlink(outside.parent_path(), web / "up");
+  fs::create_symlink(web / "assets" / "app.js", web / "latest.js");  // inside: served
+  ServerOptions o;
+  o.web_dir = web.string();
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  Client c(server->port());
+  for (const char* t : {"/leak.txt", "/up/secret.txt"}) {
+    const Response r = c.Get(t);
+    EXPECT_EQ(r.result_int(), 404) << t;
+    EXPECT_EQ(r.body().find("secret"), std::string::npos) << t;
+  }
+  const Response ok = c.Get("/latest.js");
+  EXPECT_EQ(ok.result_int(), 200);
+  EXPECT_EQ(ok.body(), "app");
+}
+
+}  // namespace
+}  // namespace strata::server::live
