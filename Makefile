@@ -56,12 +56,13 @@ sanitize: setup
 sanitize-all: setup
 	tests/sanitize/run.sh all
 
-# Fuzzers, the sanitizer suites, the browser tests and a bounded soak (mixed reads while
-# ingesting; fails on any error or on memory growth past the caches) first, so that
-# ctest's summary closes the output.
+# Fuzzers, the web client's unit tests, the sanitizer suites, the browser tests and a bounded
+# soak (mixed reads while ingesting; fails on any error or on memory growth past the caches)
+# first, so that ctest's summary closes the output.
 SOAK_MINUTES ?= 2
 test: build
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
+	cd clients/web && npm test
 	tests/sanitize/run.sh
 	tests/e2e/run.sh $(BUILD)
 	SOAK_CHECK=1 bench/soak.sh $(SOAK_MINUTES) $(BUILD)

@@ -1,6 +1,8 @@
-// DEM tile decoding (README "DEM tiles"): Terrarium PNG, h = R*256 + G + B/256 - 32768 m, and
-// raw float32 little-endian with NaN for unobserved cells; and the depth colour ramp shared by
-// the 3D view, the map's colour relief and the legends.
+// DEM tile decoding (README "DEM tiles"): Terrarium PNG, h = R*256 + G + B/256 - 32768 m (what
+// the app asks for; decodeRgba also reads Mapbox Terrain-RGB, h = -10000 + (R*65536 + G*256 +
+// B) * 0.1), and raw float32 little-endian with NaN for unobserved cells; and the depth colour
+// ramp shared by the 3D view, the map's colour relief and the legends. All pure but the PNG
+// decoding's canvas and heightRange's fetch (tests/unit/dem.test.ts).
 
 import { getTile, type Site } from './api';
 import { tilesCovering, type Bounds } from './geo';
@@ -41,11 +43,21 @@ export async function decodeTerrarium(png: ArrayBuffer): Promise<Float32Array> {
   ctx.clearRect(0, 0, w, h);
   ctx.drawImage(bmp, 0, 0);
   bmp.close();
-  const px = ctx.getImageData(0, 0, w, h).data;
-  const out = new Float32Array(w * h);
-  for (let i = 0, p = 0; i < out.length; i++, p += 4) {
-    out[i] = px[p] * 256 + px[p + 1] + px[p + 2] / 256 - 32768;
-  }
+  return decodeRgba(ctx.getImageData(0, 0, w, h).data, 'terrarium');
+}
+
+export type RgbEncoding = 'terrarium' | 'mapbox';
+
+/** The height (m) of a Terrarium pixel. */
+export const terrariumHeight = (r: number, g: number, b: number) => r * 256 + g + b / 256 - 32768;
+/** The height (m) of a Mapbox Terrain-RGB pixel. */
+export const mapboxHeight = (r: number, g: number, b: number) => -10000 + (r * 65536 + g * 256 + b) * 0.1;
+
+/** Heights of RGBA pixels (4 bytes each, row-major; alpha ignored) in an encoding. */
+export function decodeRgba(px: ArrayLike<number>, encoding: RgbEncoding): Float32Array {
+  const height = encoding === 'mapbox' ? mapboxHeight : terrariumHeight;
+  const out = new Float32Array(Math.floor(px.length / 4));
+  for (let i = 0, p = 0; i < out.length; i++, p += 4) out[i] = height(px[p], px[p + 1], px[p + 2]);
   return out;
 }
 
@@ -79,30 +91,31 @@ export function heightRange(site: Site, version: number): Promise<HeightRange | 
     const tiles = tilesCovering(bounds, site.zooms[0]);
     p = Promise.all(
       tiles.map((t) => getTile(`tiles/dem/${t.z}/${t.x}/${t.y}.f32?v=${version}`)),
-    ).then((bufs) => {
-      let min = Infinity, max = -Infinity;
-      for (const b of bufs) {
-        if (!b) continue;
-        const h = decodeF32(b);
-        for (let i = 0; i < h.length; i++) {
-          const v = h[i];
-          if (v === v) {
-            if (v < min) min = v;
-            if (v > max) max = v;
-          }
-        }
-      }
-      if (!(min <= max)) return null;
-      if (max - min < 1) {
-        const c = (min + max) / 2;
-        return { min: c - 0.5, max: c + 0.5 };
-      }
-      return { min, max };
-    });
+    ).then((bufs) => observedRange(bufs.filter((b): b is ArrayBuffer => !!b).map(decodeF32)));
     p.catch(() => rangeCache.delete(key));
     rangeCache.set(key, p);
   }
   return p;
+}
+
+/** The range of the observed (not NaN) heights, at least 1 m wide (about its middle); null when none. */
+export function observedRange(tiles: ArrayLike<number>[]): HeightRange | null {
+  let min = Infinity, max = -Infinity;
+  for (const h of tiles) {
+    for (let i = 0; i < h.length; i++) {
+      const v = h[i];
+      if (v === v) {
+        if (v < min) min = v;
+        if (v > max) max = v;
+      }
+    }
+  }
+  if (!(min <= max)) return null;
+  if (max - min < 1) {
+    const c = (min + max) / 2;
+    return { min: c - 0.5, max: c + 0.5 };
+  }
+  return { min, max };
 }
 
 // Depth ramp, deep to shallow.

@@ -13,12 +13,37 @@ export const tileKey = (t: TileId) => `${t.z}/${t.x}/${t.y}`;
 
 export const D2R = Math.PI / 180;
 
+// WGS 84
+const A = 6378137.0;
+const F = 1 / 298.257223563;
+const E2 = F * (2 - F);
+
+/** Half the Web Mercator world's width (m): x runs from minus this at 180 W to this at 180 E. */
+export const MERC_HALF_WORLD_M = Math.PI * A;
+
 /** Normalised Mercator x in [0, 1) from longitude. */
 export const mercX = (lon: number) => (lon + 180) / 360;
 /** Normalised Mercator y in [0, 1), 0 at the north edge. */
 export const mercY = (lat: number) => (1 - Math.asinh(Math.tan(lat * D2R)) / Math.PI) / 2;
 export const lonOfMercX = (mx: number) => mx * 360 - 180;
 export const latOfMercY = (my: number) => Math.atan(Math.sinh(Math.PI * (1 - 2 * my))) / D2R;
+
+/** Web Mercator (EPSG:3857) metres [x, y] of a longitude and latitude (deg). */
+export function lonLatToMerc(lon: number, lat: number): [number, number] {
+  return [lon * D2R * A, Math.asinh(Math.tan(lat * D2R)) * A];
+}
+
+/** Longitude and latitude (deg) of Web Mercator metres. */
+export function mercToLonLat(x: number, y: number): [number, number] {
+  return [x / A / D2R, Math.atan(Math.sinh(y / A)) / D2R];
+}
+
+/** The tile of zoom z that holds a point (the edge tile for points beyond the world's edges). */
+export function tileAt(lon: number, lat: number, z: number): TileId {
+  const n = 2 ** z;
+  const clamp = (v: number) => Math.min(n - 1, Math.max(0, Math.floor(v)));
+  return { z, x: clamp(mercX(lon) * n), y: clamp(mercY(lat) * n) };
+}
 
 export function tileBounds(t: TileId): Bounds {
   const n = 2 ** t.z;
@@ -27,12 +52,9 @@ export function tileBounds(t: TileId): Bounds {
 
 /** The tiles of zoom z that intersect bounds b. */
 export function tilesCovering(b: Bounds, z: number): TileId[] {
-  const n = 2 ** z;
-  const clamp = (v: number) => Math.min(n - 1, Math.max(0, Math.floor(v)));
-  const x0 = clamp(mercX(b[0]) * n), x1 = clamp(mercX(b[2]) * n);
-  const y0 = clamp(mercY(b[3]) * n), y1 = clamp(mercY(b[1]) * n);
+  const nw = tileAt(b[0], b[3], z), se = tileAt(b[2], b[1], z);
   const out: TileId[] = [];
-  for (let y = y0; y <= y1; y++) for (let x = x0; x <= x1; x++) out.push({ z, x, y });
+  for (let y = nw.y; y <= se.y; y++) for (let x = nw.x; x <= se.x; x++) out.push({ z, x, y });
   return out;
 }
 
@@ -50,10 +72,10 @@ export function children(t: TileId): TileId[] {
   ];
 }
 
-// WGS 84
-const A = 6378137.0;
-const F = 1 / 298.257223563;
-const E2 = F * (2 - F);
+/** The tile one zoom out that holds t; null at zoom 0. */
+export function parent(t: TileId): TileId | null {
+  return t.z > 0 ? { z: t.z - 1, x: Math.floor(t.x / 2), y: Math.floor(t.y / 2) } : null;
+}
 
 /** Geodetic <-> local ENU at an origin (the same as GeographicLib's LocalCartesian). */
 export class EnuFrame {
