@@ -6,15 +6,24 @@ BUILD  := build/$(PRESET)
 FUZZ_SECONDS ?= 30
 STRATA := $(BUILD)/apps/strata
 
-.PHONY: setup build demo test unit fuzz sanitize sanitize-all bench clean
+.PHONY: setup configure web build build-demo demo layers test unit fuzz sanitize sanitize-all bench clean
 
 setup:
 	./scripts/setup
 
-build: setup
+configure: setup
 	cmake --preset $(PRESET) -DSTRATA_WERROR=ON
-	cmake --build --preset $(PRESET)
+
+web: setup
 	@if [ -f clients/web/package-lock.json ]; then (cd clients/web && npm run build); fi
+
+# Everything: the libraries, the `strata` binary, every test and benchmark.
+build: configure web
+	cmake --build --preset $(PRESET)
+
+# What the demo runs and nothing more: the `strata` binary and the web app.
+build-demo: configure web
+	cmake --build --preset $(PRESET) --target strata
 
 # The demo simulates the reference survey and a dig on the same site, ingests both into a
 # store (poses: each log localized by its own navigation records), lists the versions,
@@ -24,7 +33,7 @@ build: setup
 DEMO_BIND ?= 127.0.0.1:8080
 WEB := clients/web/dist
 DEMO := demo-data
-demo: build
+demo: build-demo
 	@test -f $(DEMO)/bejanca/survey.slog || \
 	  $(STRATA) simulate --scenario bejanca --out $(DEMO)/bejanca
 	@test -f $(DEMO)/dig/survey_2.slog || \
@@ -56,11 +65,15 @@ sanitize: setup
 sanitize-all: setup
 	tests/sanitize/run.sh all
 
+# The dependency rules of ARCHITECTURE.md: a forbidden #include fails here, before the build.
+layers:
+	scripts/check_layers
+
 # Fuzzers, the web client's unit tests, the sanitizer suites, the browser tests and a bounded
 # soak (mixed reads while ingesting; fails on any error or on memory growth past the caches)
 # first, so that ctest's summary closes the output.
 SOAK_MINUTES ?= 2
-test: build
+test: layers build
 	tests/fuzz/run.sh $(FUZZ_SECONDS)
 	cd clients/web && npm test
 	tests/sanitize/run.sh

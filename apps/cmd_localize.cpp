@@ -32,9 +32,8 @@ void RunLocalize(LocalizeArgs& a) {
   }
   ingest::LocalizationResult r;
   {
-    Progress progress("localizing " + a.log, 100, "%");
-    r = Unwrap(ingest::LocalizeLog(
-        a.log, a.o, [&](double f) { progress.Update(static_cast<uint64_t>(100 * f)); }));
+    Progress progress = Progress::Fraction("localizing " + a.log);
+    r = Unwrap(ingest::LocalizeLog(a.log, a.o, [&](double f) { progress.UpdateFraction(f); }));
   }
   // Output times: the scan timestamps, the filter's nodes, or a fixed-rate grid on
   // multiples of 1 / rate of UTC seconds.

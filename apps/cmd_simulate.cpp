@@ -39,9 +39,9 @@ void RunSimulate(const SimulateOptions& o) {
   }
   sim::SimSummary summary;
   {
-    Progress progress("simulating " + o.scenario, 100, "%");
-    summary = Unwrap(sim::Simulate(
-        config, o.out, o.base, [&](double f) { progress.Update(static_cast<uint64_t>(100 * f)); }));
+    Progress progress = Progress::Fraction("simulating " + o.scenario);
+    summary =
+        Unwrap(sim::Simulate(config, o.out, o.base, [&](double f) { progress.UpdateFraction(f); }));
   }
   for (const auto& log : summary.logs) std::printf("wrote %s\n", log.c_str());
   std::printf("%llu records, %llu pings, %.0f m of trajectory, %.1f s of data",

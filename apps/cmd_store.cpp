@@ -19,9 +19,8 @@ using nlohmann::json;
 void RunIngest(const ingest::IngestOptions& o) {
   ingest::IngestSummary s;
   {
-    Progress progress("ingesting " + o.log_path, 100, "%");
-    s = Unwrap(
-        ingest::IngestLog(o, [&](double f) { progress.Update(static_cast<uint64_t>(100 * f)); }));
+    Progress progress = Progress::Fraction("ingesting " + o.log_path);
+    s = Unwrap(ingest::IngestLog(o, [&](double f) { progress.UpdateFraction(f); }));
   }
   if (s.already_ingested) {
     std::printf("%s (sha256 %s) is already in the store as version(s)", o.log_path.c_str(),

@@ -1,7 +1,7 @@
 # clients/cpp: strata::client, the C++ client library for VR integrations (and the CLI's
-# `strata fetch` / `strata watch`). It uses only the public HTTP/WS API; it links the
-# server's socket-free core for the WS message format and subscription filter, and the
-# tile math. clients/web: the web app (npm, built by `make build`).
+# `strata fetch` / `strata watch`). It uses only the public HTTP/WS API, and of ours only
+# the vocabulary library (strata::core: the WS message format and subscription filter,
+# the tile math). clients/web: the web app (npm, built by `make build`).
 add_library(strata_client STATIC
   cpp/src/client.cpp
   cpp/src/fetch.cpp
@@ -9,6 +9,6 @@ add_library(strata_client STATIC
 add_library(strata::client ALIAS strata_client)
 target_include_directories(strata_client PUBLIC cpp/include)
 target_link_libraries(strata_client
-  PUBLIC strata::base nlohmann_json::nlohmann_json
-  PRIVATE strata::server_core strata::tiles Boost::headers Boost::system Threads::Threads
+  PUBLIC strata::core nlohmann_json::nlohmann_json
+  PRIVATE Boost::headers Boost::system Threads::Threads
           strata_warnings)

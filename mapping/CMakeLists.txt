@@ -1,6 +1,5 @@
 # strata::mapping — frames, TSDF, versions, products, tile math, store (DESIGN.md section 3).
 # Never depends on protobuf or Beast.
-add_subdirectory(base)
 add_library(strata_mapping STATIC
   src/frames.cpp
   src/site_frame.cpp
@@ -16,7 +15,6 @@ add_library(strata_mapping STATIC
   src/products.cpp
   src/dem_tile_pack.cpp
   src/verify.cpp
-  src/tiles.cpp
   src/dem_tile.cpp
   src/dem_pyramid.cpp
   src/volumes.cpp
@@ -26,7 +24,7 @@ add_library(strata_mapping STATIC
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)
 target_link_libraries(strata_mapping
-  PUBLIC strata::base Eigen3::Eigen OpenVDB::openvdb TBB::tbb
+  PUBLIC strata::core Eigen3::Eigen OpenVDB::openvdb TBB::tbb
   PRIVATE strata_warnings ${GeographicLib_LIBRARIES}
           draco::draco meshoptimizer::meshoptimizer GDAL::GDAL
           SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB nlohmann_json::nlohmann_json)

@@ -1,27 +1,20 @@
 # strata::server_core — the socket-free pieces of the server: request-target and tile
 # path parsing, token auth and tickets, Prometheus metrics, WebSocket messages. No Beast
 # and no OpenVDB, so the fuzz build (STRATA_FUZZ, tests/fuzz) can build it too.
-if(NOT TARGET strata_base)
-  add_subdirectory(${PROJECT_SOURCE_DIR}/mapping/base ${CMAKE_BINARY_DIR}/mapping/base)
+if(NOT TARGET strata_core)
+  add_subdirectory(${PROJECT_SOURCE_DIR}/core ${CMAKE_BINARY_DIR}/core)
 endif()
 if(NOT TARGET nlohmann_json::nlohmann_json)
   find_package(nlohmann_json 3.11 REQUIRED)
 endif()
-# Tile math only (mapping/src/tiles.cpp needs nothing but the standard library).
-add_library(strata_tiles STATIC ${PROJECT_SOURCE_DIR}/mapping/src/tiles.cpp)
-add_library(strata::tiles ALIAS strata_tiles)
-target_include_directories(strata_tiles PUBLIC ${PROJECT_SOURCE_DIR}/mapping/include)
-target_link_libraries(strata_tiles PRIVATE strata_warnings)
-
 add_library(strata_server_core STATIC
   src/request_target.cpp
   src/auth.cpp
-  src/metrics.cpp
-  src/subscription.cpp)
+  src/metrics.cpp)
 add_library(strata::server_core ALIAS strata_server_core)
 target_include_directories(strata_server_core PUBLIC include)
 target_link_libraries(strata_server_core
-  PUBLIC strata::base strata::tiles
+  PUBLIC strata::core
   PRIVATE OpenSSL::Crypto nlohmann_json::nlohmann_json strata_warnings)
 
 # strata::server — the tile service, the request handler and the Boost.Beast HTTP +

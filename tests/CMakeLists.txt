@@ -24,10 +24,10 @@ strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp m
 strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
   LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer
        GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB Boost::headers Threads::Threads
-       ${GeographicLib_LIBRARIES} ${PCL_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
-       spdlog::spdlog)
+       ${GeographicLib_LIBRARIES} ${PCL_LIBRARIES} nlohmann_json::nlohmann_json)
 target_include_directories(deps_test PRIVATE ${PCL_INCLUDE_DIRS} ${GeographicLib_INCLUDE_DIRS})
 
+strata_test(apps_unit_test SOURCES apps/progress_test.cpp LIBS strata_progress)
 strata_test(apps_test SOURCES apps/cli_test.cpp apps/ingest_cli_test.cpp
   apps/soundings_cli_test.cpp
   LIBS strata::log strata::mapping GDAL::GDAL nlohmann_json::nlohmann_json)
@@ -52,12 +52,15 @@ strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test
   LIBS strata::ingest nlohmann_json::nlohmann_json)
 target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)
-strata_test(products_test SOURCES mapping/tiles_test.cpp mapping/dem_tile_test.cpp
+# The vocabulary library alone: it links nothing else of ours.
+strata_test(core_test SOURCES core/tiles_test.cpp core/geographic_grid_test.cpp core/ws_messages_test.cpp
+  LIBS strata::core nlohmann_json::nlohmann_json)
+strata_test(products_test SOURCES mapping/dem_tile_test.cpp
   mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp LIBS strata::mapping GDAL::GDAL)
 strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
   LIBS strata::mapping strata::ingest strata::sim GDAL::GDAL)
 strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_test.cpp
-  server/metrics_test.cpp server/subscription_test.cpp
+  server/metrics_test.cpp
   LIBS strata::server_core nlohmann_json::nlohmann_json)
 strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)

@@ -1,7 +1,7 @@
 # strata::log — the vehicle log format: framing, CRC-32C, streaming reader and writer.
 # Kept apart from the rest of ingest so that fuzz and sanitizer builds need only protobuf.
-if(NOT TARGET strata_base)
-  add_subdirectory(${PROJECT_SOURCE_DIR}/mapping/base ${CMAKE_BINARY_DIR}/mapping/base)
+if(NOT TARGET strata_core)
+  add_subdirectory(${PROJECT_SOURCE_DIR}/core ${CMAKE_BINARY_DIR}/core)
 endif()
 add_library(strata_log STATIC
   src/crc32c.cpp
@@ -12,4 +12,4 @@ add_library(strata_log STATIC
   src/log_sample.cpp)
 add_library(strata::log ALIAS strata_log)
 target_include_directories(strata_log PUBLIC include)
-target_link_libraries(strata_log PUBLIC strata::base strata::proto PRIVATE OpenSSL::Crypto strata_warnings)
+target_link_libraries(strata_log PUBLIC strata::core strata::proto PRIVATE OpenSSL::Crypto strata_warnings)

@@ -375,7 +375,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     v.data_t0_s = v_tmin;
     v.data_t1_s = v_tmax;
     v.vehicle = header.vehicle_id();
-    v.log_name = fs::path(o.log_path).filename().string();
+    v.log_name = o.log_name.empty() ? fs::path(o.log_path).filename().string() : o.log_name;
     v.log_sha256 = out.log_sha256;
     v.software = "strata 0.1.0";
     v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty(),

@@ -16,8 +16,6 @@
 
 namespace strata::server {
 namespace routes {
-
-using mapping::TileId;
 using nlohmann::json;
 
 constexpr size_t kGzipMinBytes = 1024;
@@ -248,7 +246,7 @@ HttpResponse ErrorResponse(int status, const std::string& message, const std::st
       {404, "not found"},         {405, "method not allowed"}, {409, "conflict"},
       {413, "payload too large"}, {415, "unsupported"},        {422, "unprocessable"},
       {426, "upgrade required"},  {431, "header too large"},   {500, "internal error"},
-      {501, "not implemented"},   {503, "unavailable"}};
+      {501, "not implemented"},   {503, "unavailable"},        {507, "insufficient storage"}};
   auto it = kReasons.find(status);
   HttpResponse r = Json({{"error",
                           {{"status", status},

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "strata/server/handler.h"
+#include "strata/server/request_target.h"
 
 namespace strata::server::http_session {
 
@@ -43,6 +44,32 @@ inline bool IsMalformedBody(beast::error_code ec) {
   return ec && ec.category() == beast::error_code(http::error::bad_chunk).category() &&
          ec != http::error::partial_message && ec != http::error::end_of_stream &&
          ec != http::error::body_limit;
+}
+
+/// The name an uploader gives its log with `?name=` (its versions' provenance): 1 to 128
+/// letters, digits, '.', '_' or '-', not starting with '.'. "upload-N.slog" when none is
+/// given (N counts this server's uploads).
+inline Result<std::string> UploadName(const Target& target, uint64_t n) {
+  const auto name = target.Get("name");
+  if (!name) return "upload-" + std::to_string(n) + ".slog";
+  const bool ok = !name->empty() && name->size() <= 128 && name->front() != '.' &&
+                  std::all_of(name->begin(), name->end(), [](char c) {
+                    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') ||
+                           (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
+                  });
+  if (!ok)
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "query parameter 'name' must be 1 to 128 letters, digits, '.', '_' or '-', "
+                     "not starting with '.'");
+  return *name;
+}
+
+/// Whether an upload's body read failed writing the staged file (a file-size limit, a
+/// full or read-only disk), as opposed to reading the connection.
+inline bool IsStagingFailure(beast::error_code ec) {
+  return ec == std::errc::file_too_large || ec == std::errc::no_space_on_device ||
+         ec == std::errc::io_error || ec == std::errc::read_only_file_system ||
+         ec == std::errc::permission_denied;
 }
 
 /// What RFC 9112 makes a server refuse before it reads a body: a status and a message,

@@ -12,6 +12,7 @@
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
+#include <csignal>
 #include <thread>
 
 #include "http_session.h"
@@ -78,6 +79,8 @@ struct Server::Impl {
         // (a 304, a TLS record) would wait for the client's delayed ACK.
         beast::error_code ignored;
         s.set_option(tcp::no_delay(true), ignored);
+        s.set_option(net::socket_base::send_buffer_size(state->options.socket_send_buffer_bytes),
+                     ignored);
         ++state->connections;
         if (tls)
           std::make_shared<HttpSession<TlsStream>>(std::move(s), *tls, state, &loop.cache)->Run();
@@ -242,6 +245,9 @@ void Server::Wait() {
 
 Result<void> Server::Run(const ServerOptions& options,
                          const std::function<void(uint16_t)>& on_listening) {
+  // Past a file-size limit (ulimit -f) a staged upload's write fails with EFBIG (answered
+  // 507) instead of the signal ending the server.
+  std::signal(SIGXFSZ, SIG_IGN);
   auto server = Start(options);
   if (!server) return server.error();
   if (on_listening) on_listening((*server)->port());

@@ -51,6 +51,11 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
                                                     state_(std::move(state)),
                                                     cache_(cache) {}
   ~HttpSession() override {
+    // An upload cut off (the client left, the server stopped) leaves no staged file.
+    if (!path_.empty() && !submitted_) {
+      std::error_code ec;
+      std::filesystem::remove(path_, ec);
+    }
     state_->Untrack(this);
     --state_->connections;
   }
@@ -203,16 +208,23 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       if (ingest && !Allows(who->role, Role::kIngest))
         return SendError(403, "token '" + who->name + "' has no ingest role", false);
     }
+    std::string log_name;
+    if (ingest) {
+      auto name = UploadName(resolution_.target, ++state_->uploads);
+      if (!name) return SendError(400, name.error().message, false);
+      log_name = std::move(*name);
+    }
     Lowest().expires_never();
     if constexpr (kTls) {
       if (ingest)
-        return StartWsIngest(std::move(stream_), header_->release(), state_, proto->strata_v1);
+        return StartWsIngest(std::move(stream_), header_->release(), state_, proto->strata_v1,
+                             std::move(log_name));
       std::make_shared<WsSession<TlsStream>>(std::move(stream_), state_)
           ->Run(header_->release(), proto->strata_v1);
     } else {
       if (ingest)
         return StartWsIngest(beast::tcp_stream(stream_.release_socket()), header_->release(),
-                             state_, proto->strata_v1);
+                             state_, proto->strata_v1, std::move(log_name));
       std::make_shared<WsSession<beast::tcp_stream>>(beast::tcp_stream(stream_.release_socket()),
                                                      state_)
           ->Run(header_->release(), proto->strata_v1);
@@ -226,19 +238,32 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(403, "token '" + who->name + "' has no ingest role", false);
     if (header_->content_length().value_or(0) > state_->options.max_ingest_bytes)
       return SendError(413, "log larger than the ingest limit", false);
+    auto name = UploadName(resolution_.target, ++state_->uploads);
+    if (!name) return SendError(400, name.error().message, false);
+    upload_name_ = std::move(*name);
     // Streamed to a file in the store (never buffered whole), then the same pipeline as
-    // `strata ingest`, on the one writer thread.
+    // `strata ingest`, on the one writer thread. A client is told neither the staging
+    // path nor the store's: a store the server cannot write is 503, ingest unavailable.
     std::error_code fec;
     const auto dir = std::filesystem::path(state_->options.store_dir) / "incoming";
     std::filesystem::create_directories(dir, fec);
-    path_ = (dir / ("post-" + std::to_string(++state_->uploads) + "-" + std::to_string(::getpid()) +
-                    ".slog"))
-                .string();
+    if (fec)
+      return SendError(
+          503, "this server cannot stage uploads (" + fec.message() + "): ingest is unavailable",
+          false);
+    const std::string path = (dir / ("post-" + std::to_string(state_->uploads.load()) + "-" +
+                                     std::to_string(::getpid()) + ".slog"))
+                                 .string();
     file_.emplace(std::move(*header_));
     file_->body_limit(state_->options.max_ingest_bytes);
     beast::error_code ec;
-    file_->get().body().open(path_.c_str(), beast::file_mode::write, ec);
-    if (ec) return SendError(500, "cannot stage the upload: " + ec.message(), false);
+    file_->get().body().open(path.c_str(), beast::file_mode::write, ec);
+    if (ec)
+      return SendError(
+          503, "this server cannot stage uploads (" + ec.message() + "): ingest is unavailable",
+          false);
+    path_ = path;
+    submitted_ = false;
     Lowest().expires_after(state_->options.read_timeout);
     if (beast::iequals(req.Header("expect"), "100-continue")) {
       // curl and other uploaders wait for this before sending a large body.
@@ -272,8 +297,11 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     }
     if (ec) std::filesystem::remove(path_);
     if (IsMalformedBody(ec)) return SendError(400, "malformed body: " + ec.message(), false);
+    if (IsStagingFailure(ec))  // the disk, not the client: a file-size limit, a full disk
+      return SendError(507, "the server could not stage the upload: " + ec.message(), false);
     if (ec) return DoClose();
-    state_->SubmitIngest(path_, [self = this->shared_from_this()](HttpResponse r) {
+    submitted_ = true;  // the writer thread removes the file
+    state_->SubmitIngest(path_, upload_name_, [self = this->shared_from_this()](HttpResponse r) {
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });
@@ -360,7 +388,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
   std::shared_ptr<const std::string> head_;  ///< shared with the cache; kept until written
   int64_t latest_ = 0;
   std::shared_ptr<const std::string> body_bytes_;
-  std::string path_;
+  std::string path_;         ///< the staged upload; removed with the session unless submitted
+  std::string upload_name_;  ///< the log's name for its provenance (UploadName)
+  bool submitted_ = false;
   HttpRequest request_;    ///< the request being answered
   Resolution resolution_;  ///< its route (route_table.h)
   std::chrono::steady_clock::time_point started_{std::chrono::steady_clock::now()};

@@ -200,9 +200,9 @@ Result<TileRequest> ParseTilePath(std::string_view z, std::string_view x,
   if (!xv.ok()) return xv.error();
   auto yv = ParseCoordinate(y_with_ext.substr(0, dot), "tile y");
   if (!yv.ok()) return yv.error();
-  if (*zv > mapping::kMaxZoom) {
+  if (*zv > kMaxZoom) {
     return MakeError(ErrorCode::kInvalidArgument,
-                     "tile z is above the largest zoom " + std::to_string(mapping::kMaxZoom));
+                     "tile z is above the largest zoom " + std::to_string(kMaxZoom));
   }
   const int64_t n = int64_t{1} << *zv;
   if (*xv >= n || *yv >= n) {

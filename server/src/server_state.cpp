@@ -62,7 +62,7 @@ VersionPush::VersionPush(int64_t id, ChangedTiles changed)
 
 std::shared_ptr<const std::string> VersionPush::MessageFor(const Subscription& s) const {
   const bool all_layers = s.layers.empty() || (s.WantsLayer("dem") && s.WantsLayer("mesh"));
-  if (all_layers && s.min_zoom == 0 && s.max_zoom == mapping::kMaxZoom && s.west_deg <= -180 &&
+  if (all_layers && s.min_zoom == 0 && s.max_zoom == kMaxZoom && s.west_deg <= -180 &&
       s.east_deg >= 180 && s.south_deg <= -kMaxMercatorLat_deg &&
       s.north_deg >= kMaxMercatorLat_deg)
     return unfiltered_;  // the common case
@@ -158,20 +158,36 @@ void SharedState::Untrack(Stoppable* c) {
   conns_.erase(c);
 }
 
-void SharedState::SubmitIngest(const std::string& path, std::function<void(HttpResponse)> done) {
+namespace {
+
+/// `text` with every occurrence of each pair's first string replaced by its second.
+std::string Redacted(std::string text,
+                     std::initializer_list<std::pair<std::string, std::string>> pairs) {
+  for (const auto& [from, to] : pairs) {
+    if (from.empty()) continue;
+    for (size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size()))
+      text.replace(at, from.size(), to);
+  }
+  return text;
+}
+
+}  // namespace
+
+void SharedState::SubmitIngest(const std::string& path, const std::string& name,
+                               std::function<void(HttpResponse)> done) {
   std::lock_guard lock(ingest_mu_);
   if (ingest_stop_) {
     done(ErrorResponse(503, "the server is shutting down", "/api/v1/ingest"));
     return;
   }
-  ingest_queue_.emplace_back(path, std::move(done));
+  ingest_queue_.push_back({path, name, std::move(done)});
   metrics.AddPendingIngests(1);
   ingest_cv_.notify_all();
 }
 
 void SharedState::IngestLoop() {
   while (true) {
-    std::pair<std::string, std::function<void(HttpResponse)>> job;
+    IngestJob job;
     {
       std::unique_lock lock(ingest_mu_);
       ingest_cv_.wait(lock, [&] { return ingest_stop_ || !ingest_queue_.empty(); });
@@ -181,16 +197,19 @@ void SharedState::IngestLoop() {
       ingest_busy_ = true;
     }
     ingest::IngestOptions o;
-    o.log_path = job.first;
+    o.log_path = job.path;
+    o.log_name = job.name;
     o.store_dir = options.store_dir;
     auto r = ingest::IngestLog(o);
     std::error_code ec;
-    std::filesystem::remove(job.first, ec);
+    std::filesystem::remove(job.path, ec);
     PollAndBroadcast();  // push the new versions now, not at the next poll
     HttpResponse res;
     if (!r) {
       // The log's own faults are the client's (422); a second writer is a conflict.
-      res = ErrorResponse(r.error(), "/api/v1/ingest", ErrorSubject::kUploadedContent);
+      Error e = r.error();
+      e.message = Redacted(e.message, {{job.path, job.name}, {options.store_dir, "the store"}});
+      res = ErrorResponse(e, "/api/v1/ingest", ErrorSubject::kUploadedContent);
       metrics.IncIngest("error");
     } else {
       nlohmann::json j = {{"versions", r->versions},
@@ -206,7 +225,7 @@ void SharedState::IngestLoop() {
       res.body = std::make_shared<const std::string>(j.dump());
       metrics.IncIngest("ok", r->scans);
     }
-    job.second(std::move(res));
+    job.done(std::move(res));
     metrics.AddPendingIngests(-1);
     std::lock_guard lock(ingest_mu_);
     ingest_busy_ = false;

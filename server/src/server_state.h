@@ -13,17 +13,17 @@
 #include <mutex>
 #include <thread>
 
+#include "strata/core/ws_messages.h"
 #include "strata/server/auth.h"
 #include "strata/server/handler.h"
 #include "strata/server/http_server.h"
 #include "strata/server/metrics.h"
 #include "strata/server/request_target.h"
-#include "strata/server/subscription.h"
 #include "strata/server/tile_service.h"
 
 namespace strata::server {
 
-using ChangedTiles = std::map<std::string, std::vector<mapping::TileId>>;
+using ChangedTiles = std::map<std::string, std::vector<TileId>>;
 
 /// A committed version on its way to the subscribers, shared by all of them: its changed
 /// tiles, the message for subscribers without a filter, and each filter's message,
@@ -99,7 +99,11 @@ class SharedState {
 
   /// Queues the staged log at `path` for the writer thread; `done` gets the response
   /// (versions created, or the error) from that thread. The file is removed afterwards.
-  void SubmitIngest(const std::string& path, std::function<void(HttpResponse)> done);
+  /// `name` is the log's name as the uploader gave it: its versions' provenance, and in
+  /// error messages in place of the staging path (which, like the store's path and the
+  /// process id, a client is never told).
+  void SubmitIngest(const std::string& path, const std::string& name,
+                    std::function<void(HttpResponse)> done);
   /// Waits up to `timeout` for queued ingests to finish, then stops the writer.
   void DrainIngest(std::chrono::milliseconds timeout);
 
@@ -114,7 +118,11 @@ class SharedState {
 
   std::mutex ingest_mu_;
   std::condition_variable ingest_cv_;
-  std::deque<std::pair<std::string, std::function<void(HttpResponse)>>> ingest_queue_;
+  struct IngestJob {
+    std::string path, name;
+    std::function<void(HttpResponse)> done;
+  };
+  std::deque<IngestJob> ingest_queue_;
   bool ingest_busy_ = false, ingest_stop_ = false;
   std::thread ingest_thread_;
 };

@@ -17,7 +17,6 @@ namespace strata::server {
 namespace {
 
 using mapping::Digest;
-using mapping::TileId;
 
 /// The row a tile resolves to at a version: its hash and the version that wrote it.
 struct RowRef {
@@ -69,7 +68,7 @@ bool LayerBounds::Serves(const TileId& t) const {
 
 bool LayerBounds::Inside(const TileId& t) const {
   if (!any || t.z < 0) return false;
-  const mapping::MercatorRect b = mapping::TileBounds(t);
+  const MercatorRect b = TileBounds(t);
   return b.x0 < mercator.x1 && b.x1 > mercator.x0 && b.y0 < mercator.y1 && b.y1 > mercator.y0;
 }
 
@@ -193,16 +192,16 @@ struct TileService::Impl {
     auto extent = s.TileExtent("dem", z0.native);
     LayerBounds b;
     if (extent && *extent) {
-      const mapping::TileRange& r = **extent;
+      const TileRange& r = **extent;
       const mapping::DemZooms z = mapping::DemZoomsOf(*frame, voxel_m, &r);
       b.any = true;
       b.native_zoom = z.native;
       b.min_zoom = z.min;
-      const mapping::MercatorRect a = mapping::TileBounds({r.z, r.x0, r.y1});
-      const mapping::MercatorRect c = mapping::TileBounds({r.z, r.x1, r.y0});
+      const MercatorRect a = TileBounds({r.z, r.x0, r.y1});
+      const MercatorRect c = TileBounds({r.z, r.x1, r.y0});
       b.mercator = {a.x0, a.y0, c.x1, c.y1};
-      mapping::MercatorToLonLat(b.mercator.x0, b.mercator.y0, b.west, b.south);
-      mapping::MercatorToLonLat(b.mercator.x1, b.mercator.y1, b.east, b.north);
+      MercatorToLonLat(b.mercator.x0, b.mercator.y0, b.west, b.south);
+      MercatorToLonLat(b.mercator.x1, b.mercator.y1, b.east, b.north);
     }
     // Mesh tiles cover the DEM's footprint at the zooms near the native one that have them.
     LayerBounds m = b;

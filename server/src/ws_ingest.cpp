@@ -25,9 +25,10 @@ namespace net = boost::asio;
 template <class Next>
 class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next>> {
  public:
-  WsIngestSession(Next&& next, std::shared_ptr<SharedState> state)
+  WsIngestSession(Next&& next, std::shared_ptr<SharedState> state, std::string log_name)
       : ws_(std::move(next)),
         state_(std::move(state)),
+        log_name_(std::move(log_name)),
         frame_({state_->service->site().origin_lat_deg, state_->service->site().origin_lon_deg,
                 state_->service->site().origin_h_m}) {
     ++state_->connections;
@@ -49,8 +50,16 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
   }
 
   void OnRead(beast::error_code ec) {
-    if (ec) return Finish(false);  // closed or failed: ingest what arrived
+    if (ec || dropped_) return Finish(false);  // closed or failed: ingest what arrived
     const bool text = ws_.got_text();
+    if (text && buffer_.size() > kMaxTextBytes) {
+      // The only text message is {"type":"end"}: a large one is refused unparsed (the
+      // probe's 63 MiB of '[' took 5 GB and 14 s of an I/O thread to parse).
+      buffer_.consume(buffer_.size());
+      Reply(ErrorMessage("text messages on /ingest: only {\"type\":\"end\"}, at most " +
+                         std::to_string(kMaxTextBytes) + " bytes"));
+      return DoRead();
+    }
     const std::string msg = beast::buffers_to_string(buffer_.data());
     buffer_.consume(buffer_.size());
     if (text) {
@@ -109,7 +118,17 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
     state_->metrics.IncWsMessages("pose");
   }
 
+  /// Queues a text reply. A client that does not read its replies is closed once
+  /// kMaxQueuedReplies wait (the probe's 5.7 M bad frames from a client that never read
+  /// queued 1.5 GB of errors); what it sent that was valid is ingested as at any close.
   void Reply(std::string text) {
+    if (dropped_) return;
+    if (replies_.size() >= kMaxQueuedReplies) {
+      dropped_ = true;
+      beast::error_code ignored;
+      beast::get_lowest_layer(ws_).socket().close(ignored);  // the pending read ends: Finish
+      return;
+    }
     replies_.push_back(std::move(text));
     if (replies_.size() == 1) WriteNext();
   }
@@ -139,47 +158,53 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
       return;
     }
     out_.close();
-    state_->SubmitIngest(path_, [self = this->shared_from_this(), answer](HttpResponse r) {
-      if (!answer) return;
-      net::post(self->ws_.get_executor(), [self, r = std::move(r)] {
-        nlohmann::json j = nlohmann::json::parse(r.body ? *r.body : "{}", nullptr, false);
-        if (r.status < 300 && j.is_object()) {
-          j["type"] = "ingested";
-          j["records"] = self->records_;
-          j["refused"] = self->refused_;
-        } else {
-          j = {{"type", "error"}, {"status", r.status}, {"detail", j}};
-        }
-        self->closing_ = true;
-        self->Reply(j.dump());
-      });
-    });
+    state_->SubmitIngest(
+        path_, log_name_, [self = this->shared_from_this(), answer](HttpResponse r) {
+          if (!answer) return;
+          net::post(self->ws_.get_executor(), [self, r = std::move(r)] {
+            nlohmann::json j = nlohmann::json::parse(r.body ? *r.body : "{}", nullptr, false);
+            if (r.status < 300 && j.is_object()) {
+              j["type"] = "ingested";
+              j["records"] = self->records_;
+              j["refused"] = self->refused_;
+            } else {
+              j = {{"type", "error"}, {"status", r.status}, {"detail", j}};
+            }
+            self->closing_ = true;
+            self->Reply(j.dump());
+          });
+        });
   }
 
   websocket::stream<Next> ws_;
   std::shared_ptr<SharedState> state_;
+  std::string log_name_;
   mapping::SiteFrame frame_;
   beast::flat_buffer buffer_;
   std::ofstream out_;
   std::string path_, vehicle_;
   std::deque<std::string> replies_;
   uint64_t records_ = 0, refused_ = 0;
-  bool finished_ = false, closing_ = false;
+  bool finished_ = false, closing_ = false, dropped_ = false;
+  static constexpr size_t kMaxTextBytes = 256;
+  static constexpr size_t kMaxQueuedReplies = 64;
 };
 
 }  // namespace
 
 void StartWsIngest(beast::tcp_stream&& stream, http::request<http::empty_body> request,
-                   std::shared_ptr<SharedState> state, bool offered_protocol) {
-  std::make_shared<WsIngestSession<beast::tcp_stream>>(std::move(stream), std::move(state))
+                   std::shared_ptr<SharedState> state, bool offered_protocol,
+                   std::string log_name) {
+  std::make_shared<WsIngestSession<beast::tcp_stream>>(std::move(stream), std::move(state),
+                                                       std::move(log_name))
       ->Run(std::move(request), offered_protocol);
 }
 
 void StartWsIngest(beast::ssl_stream<beast::tcp_stream>&& stream,
                    http::request<http::empty_body> request, std::shared_ptr<SharedState> state,
-                   bool offered_protocol) {
-  std::make_shared<WsIngestSession<beast::ssl_stream<beast::tcp_stream>>>(std::move(stream),
-                                                                          std::move(state))
+                   bool offered_protocol, std::string log_name) {
+  std::make_shared<WsIngestSession<beast::ssl_stream<beast::tcp_stream>>>(
+      std::move(stream), std::move(state), std::move(log_name))
       ->Run(std::move(request), offered_protocol);
 }
 

@@ -14,17 +14,21 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl/ssl_stream.hpp>
 #include <memory>
+#include <string>
 
 #include "server_state.h"
 
 namespace strata::server {
 
 /// Over plain TCP, and over TLS.
+/// `log_name`: the log's name for its versions' provenance (`?name=`, UploadName).
 void StartWsIngest(boost::beast::tcp_stream&& stream,
                    boost::beast::http::request<boost::beast::http::empty_body> request,
-                   std::shared_ptr<SharedState> state, bool offered_protocol);
+                   std::shared_ptr<SharedState> state, bool offered_protocol,
+                   std::string log_name);
 void StartWsIngest(boost::beast::ssl_stream<boost::beast::tcp_stream>&& stream,
                    boost::beast::http::request<boost::beast::http::empty_body> request,
-                   std::shared_ptr<SharedState> state, bool offered_protocol);
+                   std::shared_ptr<SharedState> state, bool offered_protocol,
+                   std::string log_name);
 
 }  // namespace strata::server

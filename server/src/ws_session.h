@@ -92,7 +92,19 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   void Enqueue(std::shared_ptr<const std::string> msg) {
     if (closing_) return;
     if (queue_.size() >= state_->options.ws_queue_messages) {
-      // A slow client: what it missed collapses to one resync (DESIGN.md section 8).
+      // A client whose one write has not gone out for ws_stall_timeout is not reading at
+      // all: it is dropped, and its socket's memory (kernel and queue) with it. It can
+      // reconnect and catch up from the versions API.
+      if (writing_ &&
+          std::chrono::steady_clock::now() - write_started_ > state_->options.ws_stall_timeout) {
+        closing_ = true;
+        state_->metrics.IncWsMessages("dropped");
+        Leave();
+        beast::error_code ignored;
+        beast::get_lowest_layer(ws_).socket().close(ignored);
+        return;
+      }
+      // A slow client: what it missed collapses to one resync.
       const bool writing = writing_;
       std::shared_ptr<const std::string> head = writing ? queue_.front() : nullptr;
       queue_.clear();
@@ -107,6 +119,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   }
   void DoWrite() {
     writing_ = true;
+    write_started_ = std::chrono::steady_clock::now();
     ws_.text(true);
     ws_.async_write(net::buffer(*queue_.front()),
                     beast::bind_front_handler(&WsSession::OnWrite, this->shared_from_this()));
@@ -132,6 +145,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
   Subscription subscription_;
   int64_t last_version_ = 0;
   bool writing_ = false, closing_ = false, joined_ = false;
+  std::chrono::steady_clock::time_point write_started_;
 };
 
 }  // namespace strata::server::ws_session

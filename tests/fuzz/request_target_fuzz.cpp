@@ -8,7 +8,7 @@
 #include <string>
 #include <string_view>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/server/auth.h"
 #include "strata/server/request_target.h"
 
@@ -29,7 +29,7 @@ void CheckTile(std::string_view z, std::string_view x, std::string_view y_ext) {
     Check(code == strata::ErrorCode::kInvalidArgument || code == strata::ErrorCode::kNotFound);
     return;
   }
-  Check(strata::mapping::IsValidTile(t->tile));
+  Check(strata::IsValidTile(t->tile));
   // Canonical: one tile, one spelling.
   Check(std::to_string(t->tile.z) == z && std::to_string(t->tile.x) == x);
   Check(std::to_string(t->tile.y) + "." + t->extension == y_ext);
@@ -68,8 +68,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (b != std::string_view::npos) {
     CheckTile(input.substr(0, a), input.substr(a + 1, b - a - 1), input.substr(b + 1));
   }
-  if (auto id = strata::mapping::ParseTileId(std::string(input))) {
-    Check(strata::mapping::IsValidTile(*id));
+  if (auto id = strata::ParseTileId(std::string(input))) {
+    Check(strata::IsValidTile(*id));
   }
 
   // Header values.

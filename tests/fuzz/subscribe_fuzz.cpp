@@ -10,12 +10,11 @@
 #include <string_view>
 #include <vector>
 
-#include "strata/server/subscription.h"
+#include "strata/core/ws_messages.h"
 
 namespace {
 
 using namespace strata::server;
-using strata::mapping::TileId;
 
 constexpr std::array<std::string_view, 3> kLayers = {"dem", "mesh", "diff"};
 
@@ -40,7 +39,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   Check(size <= kMaxWsMessageBytes);
   if (message->type != ClientMessageType::kSubscribe) return 0;
   const Subscription& s = message->subscription;
-  Check(0 <= s.min_zoom && s.min_zoom <= s.max_zoom && s.max_zoom <= strata::mapping::kMaxZoom);
+  Check(0 <= s.min_zoom && s.min_zoom <= s.max_zoom && s.max_zoom <= strata::kMaxZoom);
   Check(s.west_deg >= -180 && s.west_deg <= 180 && s.east_deg >= -180 && s.east_deg <= 180);
   Check(s.south_deg >= -kMaxMercatorLat_deg && s.south_deg <= s.north_deg &&
         s.north_deg <= kMaxMercatorLat_deg);
@@ -54,7 +53,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     std::memcpy(&t.x, data + i + 4, 4);
     std::memcpy(&t.y, data + i + 8, 4);
     const bool wanted = s.Wants("dem", t);
-    if (wanted) Check(strata::mapping::IsValidTile(t) && t.z >= s.min_zoom && t.z <= s.max_zoom);
+    if (wanted) Check(strata::IsValidTile(t) && t.z >= s.min_zoom && t.z <= s.max_zoom);
     changed["dem"].push_back(t);
   }
   const TileId world{0, 0, 0};

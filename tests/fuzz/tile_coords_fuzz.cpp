@@ -1,4 +1,4 @@
-// Fuzz the tile coordinate parsers: strata::mapping::ParseTileId ("z/x/y") against a
+// Fuzz the tile coordinate parsers: strata::ParseTileId ("z/x/y") against a
 // reference written from its contract, and the server's tile routes
 // (/tiles/{layer}/{z}/{x}/{y}.{ext} with v=, encoding=, from=, to=) through ParseTarget and
 // ParseTileRoute, the functions the request handler calls.
@@ -15,13 +15,12 @@
 #include <string>
 #include <string_view>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/server/request_target.h"
 
 namespace {
 
 using strata::ErrorCode;
-using strata::mapping::TileId;
 using namespace strata::server;
 
 void Check(bool ok) {
@@ -45,19 +44,19 @@ std::optional<TileId> ReferenceTileId(std::string_view s) {
       ++pos;
     }
   }
-  if (pos != s.size() || v[0] > strata::mapping::kMaxZoom) return std::nullopt;
+  if (pos != s.size() || v[0] > strata::kMaxZoom) return std::nullopt;
   const int64_t n = int64_t{1} << v[0];
   if (v[1] >= n || v[2] >= n) return std::nullopt;
   return TileId{static_cast<int>(v[0]), static_cast<int>(v[1]), static_cast<int>(v[2])};
 }
 
 void CheckTileId(std::string_view s) {
-  const auto got = strata::mapping::ParseTileId(std::string(s));
+  const auto got = strata::ParseTileId(std::string(s));
   const auto want = ReferenceTileId(s);
   Check(got.has_value() == want.has_value());
   if (!got) return;
-  Check(*got == *want && strata::mapping::IsValidTile(*got));
-  Check(strata::mapping::ParseTileId(got->ToString()) == got);  // round trip
+  Check(*got == *want && strata::IsValidTile(*got));
+  Check(strata::ParseTileId(got->ToString()) == got);  // round trip
 }
 
 bool Printable(std::string_view s) {
@@ -90,12 +89,12 @@ void CheckRoute(std::string_view input) {
   }
   Check(route);
   const TileId& t = r->request.tile;
-  Check(strata::mapping::IsValidTile(t));
+  Check(strata::IsValidTile(t));
   // Canonical: one tile, one spelling, and the same tile as ParseTileId's.
   const std::string& ext = r->request.extension;
   Check(std::to_string(t.z) == s[2] && std::to_string(t.x) == s[3]);
   Check(std::to_string(t.y) + "." + ext == s[4]);
-  Check(strata::mapping::ParseTileId(s[2] + "/" + s[3] + "/" + std::to_string(t.y)) == t);
+  Check(strata::ParseTileId(s[2] + "/" + s[3] + "/" + std::to_string(t.y)) == t);
   const auto& q = *target;
   switch (r->layer) {
     case TileLayer::kDem: {

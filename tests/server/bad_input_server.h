@@ -52,12 +52,12 @@ class BadInput : public ::testing::Test {
   static std::string Store() { return (root_ / "store").string(); }
 
   /// The native-zoom DEM tile at the site's origin (inside the patch).
-  static mapping::TileId Centre(Client& c) {
+  static TileId Centre(Client& c) {
     const Response r = c.Get("/tiles/dem.json");
     EXPECT_EQ(r.result_int(), 200) << r.body();
     double x_m = 0, y_m = 0;
-    mapping::LonLatToMercator(kLon, kLat, x_m, y_m);
-    return mapping::TileAt(x_m, y_m, json::parse(r.body()).at("maxzoom").get<int>());
+    LonLatToMercator(kLon, kLat, x_m, y_m);
+    return TileAt(x_m, y_m, json::parse(r.body()).at("maxzoom").get<int>());
   }
 
   /// A token file with an ingest token and a read token (returned in that order).
@@ -86,5 +86,43 @@ class BadInput : public ::testing::Test {
 
   static inline fs::path root_;
 };
+
+/// A /ws client whose receive buffer is set small before it connects (so that TCP never
+/// has to shrink an advertised window), to be a slow reader.
+class SlowWs {
+ public:
+  SlowWs(uint16_t port, int rcvbuf) : ws_(ioc_) {
+    auto& s = ws_.next_layer();
+    s.open(tcp::v4());
+    s.set_option(net::socket_base::receive_buffer_size(rcvbuf));
+    s.connect({net::ip::make_address("127.0.0.1"), port});
+    watchdog_.emplace(s.native_handle(), 60s);
+    ws_.handshake("127.0.0.1", "/ws");
+  }
+  websocket::stream<tcp::socket>& stream() { return ws_; }
+
+ private:
+  net::io_context ioc_;
+  websocket::stream<tcp::socket> ws_;
+  std::optional<Watchdog> watchdog_;
+};
+
+/// Commits `n` versions to `store_dir` (another writer than the server, as `strata ingest`
+/// would be), each writing `tiles` DEM rows, so that each version message is large.
+inline void CommitVersions(const std::string& store_dir, int n, int tiles) {
+  auto store = mapping::OpenSqliteStore(store_dir, mapping::OpenMode::kWrite);
+  ASSERT_TRUE(store.ok()) << store.error().message;
+  const mapping::TsdfVolume volume((*store)->site().tsdf);
+  for (int v = 0; v < n; ++v) {
+    std::vector<mapping::TileRow> rows;
+    for (int i = 0; i < tiles; ++i)
+      rows.push_back({"dem", {21, 1000000 + i, 700000 + v}, 0, {}, "x"});
+    mapping::VersionRecord meta;
+    meta.vehicle = "flood";
+    meta.log_sha256 = std::string(64, 'f');
+    meta.parameters = "{}";
+    ASSERT_TRUE((*store)->Commit(meta, volume, mapping::ChangeSet{}, std::move(rows)).ok());
+  }
+}
 
 }  // namespace strata::server::live

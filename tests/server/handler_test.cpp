@@ -66,8 +66,8 @@ class HandlerTest : public ::testing::Test {
     const LayerBounds b = service_->Bounds("dem");
     ASSERT_TRUE(b.any);
     double mx = 0, my = 0;
-    mapping::LonLatToMercator(-8.1, 40.7, mx, my);
-    centre_ = mapping::TileAt(mx, my, b.native_zoom);
+    LonLatToMercator(-8.1, 40.7, mx, my);
+    centre_ = TileAt(mx, my, b.native_zoom);
   }
 
   HttpResponse Get(const std::string& target, std::map<std::string, std::string> headers = {}) {
@@ -83,7 +83,7 @@ class HandlerTest : public ::testing::Test {
       if (k == name) return v;
     return "";
   }
-  std::string TilePath(const mapping::TileId& t, const std::string& ext) {
+  std::string TilePath(const TileId& t, const std::string& ext) {
     return "/tiles/dem/" + std::to_string(t.z) + "/" + std::to_string(t.x) + "/" +
            std::to_string(t.y) + "." + ext;
   }
@@ -94,7 +94,7 @@ class HandlerTest : public ::testing::Test {
   TicketBook tickets_;
   Metrics metrics_;
   HandlerContext ctx_;
-  mapping::TileId centre_;
+  TileId centre_;
 };
 fs::path* HandlerTest::dir_ = nullptr;
 

@@ -28,7 +28,7 @@
 #include <vector>
 
 #include "strata/ingest/ingest_log.h"
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/server/auth.h"
 #include "strata/server/http_server.h"
 #include "strata/sim/simulator.h"
@@ -108,12 +108,12 @@ inline std::pair<std::string, std::string> WriteTokens(const std::string& path, 
 }
 
 /// The native-zoom tile at the centre of a TileJSON's bounds.
-inline mapping::TileId CentreTile(const json& tilejson) {
+inline TileId CentreTile(const json& tilejson) {
   const auto& b = tilejson.at("bounds");
   double x_m = 0, y_m = 0;
-  mapping::LonLatToMercator((b[0].get<double>() + b[2].get<double>()) / 2,
+  LonLatToMercator((b[0].get<double>() + b[2].get<double>()) / 2,
                             (b[1].get<double>() + b[3].get<double>()) / 2, x_m, y_m);
-  return mapping::TileAt(x_m, y_m, tilejson.at("maxzoom").get<int>());
+  return TileAt(x_m, y_m, tilejson.at("maxzoom").get<int>());
 }
 
 /// One keep-alive HTTP/1.1 connection.

@@ -113,15 +113,15 @@ TEST(ParseTarget, ErrorsDoNotEchoTheTarget) {
 TEST(ParseTilePath, GoodTiles) {
   auto t = ParseTilePath("0", "0", "0.png", kDem);
   ASSERT_TRUE(t.ok()) << t.error().message;
-  EXPECT_EQ(t->tile, (mapping::TileId{0, 0, 0}));
+  EXPECT_EQ(t->tile, (TileId{0, 0, 0}));
   EXPECT_EQ(t->extension, "png");
   auto deep = ParseTilePath("30", "1073741823", "1073741823.f32", kDem);
   ASSERT_TRUE(deep.ok()) << deep.error().message;
-  EXPECT_EQ(deep->tile, (mapping::TileId{30, (1 << 30) - 1, (1 << 30) - 1}));
+  EXPECT_EQ(deep->tile, (TileId{30, (1 << 30) - 1, (1 << 30) - 1}));
   EXPECT_EQ(deep->extension, "f32");
   auto mid = ParseTilePath("17", "62340", "48900.tif", kDem);
   ASSERT_TRUE(mid.ok());
-  EXPECT_EQ(mid->tile, (mapping::TileId{17, 62340, 48900}));
+  EXPECT_EQ(mid->tile, (TileId{17, 62340, 48900}));
 }
 
 TEST(ParseTilePath, MalformedIs400) {
@@ -191,7 +191,7 @@ TEST(ParseTilePath, FromAParsedTarget) {
   ASSERT_EQ(t->segments.size(), 5u);
   auto tile = ParseTilePath(t->segments[2], t->segments[3], t->segments[4], kDem);
   ASSERT_TRUE(tile.ok()) << tile.error().message;
-  EXPECT_EQ(tile->tile, (mapping::TileId{12, 1, 2}));
+  EXPECT_EQ(tile->tile, (TileId{12, 1, 2}));
 }
 
 }  // namespace
@@ -210,7 +210,7 @@ TEST(ParseTileRoute, LayersAndTheirQueries) {
   auto dem = Route("/tiles/dem/3/4/2.png?v=7&encoding=mapbox&other=1");
   ASSERT_TRUE(dem.ok()) << dem.error().message;
   EXPECT_EQ(dem->layer, TileLayer::kDem);
-  EXPECT_EQ(dem->request.tile, (mapping::TileId{3, 4, 2}));
+  EXPECT_EQ(dem->request.tile, (TileId{3, 4, 2}));
   EXPECT_EQ(dem->version, 7);
   EXPECT_TRUE(dem->mapbox);
   auto latest = Route("/tiles/mesh/3/4/2.glb?v=latest");

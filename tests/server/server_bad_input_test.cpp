@@ -11,8 +11,6 @@
 namespace strata::server::live {
 namespace {
 
-using mapping::TileId;
-
 /// A GET written as raw bytes (no client-side normalization), answered on a new connection.
 Response RawGet(uint16_t port, const std::string& target, const std::string& headers = "") {
   Client c(port);

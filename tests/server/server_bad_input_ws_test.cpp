@@ -85,44 +85,6 @@ TEST_F(BadInput, BadTokensAre401Or403WithJsonErrorsAndNeverEchoed) {
   EXPECT_EQ(c.Get("/api/v1/site", {{"Authorization", "Bearer " + read_token}}).result_int(), 200);
 }
 
-/// A /ws client whose receive buffer is set small before it connects (so that TCP never
-/// has to shrink an advertised window), to be a slow reader.
-class SlowWs {
- public:
-  SlowWs(uint16_t port, int rcvbuf) : ws_(ioc_) {
-    auto& s = ws_.next_layer();
-    s.open(tcp::v4());
-    s.set_option(net::socket_base::receive_buffer_size(rcvbuf));
-    s.connect({net::ip::make_address("127.0.0.1"), port});
-    watchdog_.emplace(s.native_handle(), 60s);
-    ws_.handshake("127.0.0.1", "/ws");
-  }
-  websocket::stream<tcp::socket>& stream() { return ws_; }
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
-  std::optional<Watchdog> watchdog_;
-};
-
-/// Commits `n` versions to `store_dir` (another writer than the server, as `strata ingest`
-/// would be), each writing `tiles` DEM rows, so that each version message is large.
-void CommitVersions(const std::string& store_dir, int n, int tiles) {
-  auto store = mapping::OpenSqliteStore(store_dir, mapping::OpenMode::kWrite);
-  ASSERT_TRUE(store.ok()) << store.error().message;
-  const mapping::TsdfVolume volume((*store)->site().tsdf);
-  for (int v = 0; v < n; ++v) {
-    std::vector<mapping::TileRow> rows;
-    for (int i = 0; i < tiles; ++i)
-      rows.push_back({"dem", {21, 1000000 + i, 700000 + v}, 0, {}, "x"});
-    mapping::VersionRecord meta;
-    meta.vehicle = "flood";
-    meta.log_sha256 = std::string(64, 'f');
-    meta.parameters = "{}";
-    ASSERT_TRUE((*store)->Commit(meta, volume, mapping::ChangeSet{}, std::move(rows)).ok());
-  }
-}
-
 TEST_F(BadInput, WsSubscriberThatNeverReadsCollapsesToAResync) {
   // A store of its own, empty: the versions come from another writer while we watch.
   const std::string store = (root_ / "flood").string();

@@ -3,6 +3,7 @@
 // dispatches to, framing the specification forbids is refused, and errors stay short.
 #include <fstream>
 #include <regex>
+#include <thread>
 
 #include "bad_input_server.h"
 
@@ -157,6 +158,126 @@ TEST_F(BadInput, StaticFilesFollowNoSymlinkOutOfTheWebDir) {
   const Response ok = c.Get("/latest.js");
   EXPECT_EQ(ok.result_int(), 200);
   EXPECT_EQ(ok.body(), "app");
+}
+
+/// A WS /ingest connection with the fixture's ingest token.
+std::unique_ptr<WsClient> IngestStream(uint16_t port, const std::string& token) {
+  auto ws = std::make_unique<WsClient>(port, 60s);
+  beast::error_code ec;
+  ws->Handshake("/ingest", "strata.v1, bearer." + token, ec);
+  EXPECT_FALSE(ec) << ec.message();
+  return ws;
+}
+
+TEST_F(BadInput, AJsonBombOnWsIngestIsRefusedUnparsed) {
+  ServerOptions o;
+  const auto tokens = MakeTokens("bomb.json", ReadAccess::kOpen);
+  o.auth_file = (root_ / "bomb.json").string();
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  auto ws = IngestStream(server->port(), tokens.first);
+  // 8 MiB of '[' (the probe's 63 MiB peaked at 5 GB and held an I/O thread for 14 s).
+  ws->Send(std::string(8 << 20, '['));
+  const json reply = ws->Receive();
+  EXPECT_EQ(reply["type"], "error");
+  EXPECT_NE(reply["message"].get<std::string>().find("at most 256 bytes"), std::string::npos)
+      << reply.dump();
+  Client c(server->port());
+  EXPECT_EQ(c.Get("/healthz").result_int(), 200);
+  ws->Send(R"({"type":"end"})");  // still served: the end of a stream with no header
+  EXPECT_NE(ws->Receive()["message"].get<std::string>().find("no log header"), std::string::npos);
+}
+
+TEST_F(BadInput, AWsIngestClientThatNeverReadsItsErrorsIsClosed) {
+  ServerOptions o;
+  const auto tokens = MakeTokens("noread.json", ReadAccess::kOpen);
+  o.auth_file = (root_ / "noread.json").string();
+  o.socket_send_buffer_bytes = 4096;
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  auto ws = IngestStream(server->port(), tokens.first);
+  // Bad frames, never reading the error each one gets: the replies fill the socket, then
+  // at most 64 queue, then the server closes the connection (it queued 1.5 GB before).
+  ws->stream().binary(true);
+  const std::string bad(8, '\xff');
+  beast::error_code ec;
+  int sent = 0;
+  for (; sent < 500'000 && !ec; ++sent) ws->stream().write(net::buffer(bad), ec);
+  EXPECT_TRUE(ec) << "the server never closed a connection that does not read";
+  EXPECT_LT(sent, 500'000);
+  Client c(server->port());
+  EXPECT_EQ(c.Get("/healthz").result_int(), 200);
+}
+
+TEST_F(BadInput, ASubscriberThatReadsNothingIsDroppedOnceItsQueueIsFull) {
+  const std::string store = (root_ / "stall").string();
+  fs::remove_all(store);
+  ASSERT_TRUE(mapping::CreateSqliteStore(store, Site()).ok());
+  ServerOptions o;
+  o.store_dir = store;
+  o.ws_queue_messages = 8;
+  o.ws_stall_timeout = 0ms;  // dropped as soon as its queue is full behind a write
+  o.socket_send_buffer_bytes = 8192;
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  SlowWs slow(server->port(), 4096);
+  slow.stream().text(true);
+  slow.stream().write(net::buffer(std::string(R"({"type":"ping"})")));
+  beast::flat_buffer b;
+  slow.stream().read(b);            // the pong: it has joined
+  CommitVersions(store, 40, 3000);  // ~2.4 MB of version messages
+  Client c(server->port());
+  const auto dropped = [&] {
+    const std::string m = c.Get("/metrics").body();
+    return m.find("strata_ws_messages_total{type=\"dropped\"} 1") != std::string::npos;
+  };
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (!dropped() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  EXPECT_TRUE(dropped()) << c.Get("/metrics").body();
+  // What the kernel had buffered, then the end of the connection.
+  beast::error_code ec;
+  for (int i = 0; i < 100 && !ec; ++i) {
+    b.clear();
+    slow.stream().read(b, ec);
+  }
+  EXPECT_TRUE(ec);
+}
+
+TEST_F(BadInput, IngestAnswersNameTheUploadersLogNotTheServersPaths) {
+  const std::string store = (root_ / "answers").string();
+  fs::remove_all(store);
+  fs::copy(Store(), store, fs::copy_options::recursive);
+  const auto tokens = MakeTokens("answers.json", ReadAccess::kOpen);
+  ServerOptions o;
+  o.store_dir = store;
+  o.auth_file = (root_ / "answers.json").string();
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  Client c(server->port());
+  const Headers auth = {{"Authorization", "Bearer " + tokens.first}};
+  const Response r = c.Send(Request(http::verb::post, "/api/v1/ingest?name=asv-2026-12-22.slog",
+                                    auth, std::string(5000, 'x')));
+  EXPECT_EQ(r.result_int(), 422) << r.body();
+  const std::string message = ErrorOf(r)["message"].get<std::string>();
+  EXPECT_NE(message.find("asv-2026-12-22.slog"), std::string::npos) << message;
+  for (const std::string& secret :
+       {std::string("incoming"), std::string("post-"), std::to_string(::getpid()), store})
+    EXPECT_EQ(message.find(secret), std::string::npos) << secret << " in: " << message;
+  // A name that is no file name is refused before the body is read.
+  Client bad(server->port());
+  EXPECT_EQ(
+      bad.Send(Request(http::verb::post, "/api/v1/ingest?name=..%2Fetc", auth, "x")).result_int(),
+      400);
+  // A store where nothing can be staged: 503, ingest unavailable, no path named.
+  fs::remove_all(fs::path(store) / "incoming");
+  std::ofstream(fs::path(store) / "incoming") << "not a directory";
+  Client ro(server->port());
+  const Response u = ro.Send(Request(http::verb::post, "/api/v1/ingest", auth, "x"));
+  EXPECT_EQ(u.result_int(), 503) << u.body();
+  EXPECT_NE(ErrorOf(u)["message"].get<std::string>().find("ingest is unavailable"),
+            std::string::npos);
+  EXPECT_EQ(u.body().find(store), std::string::npos) << u.body();
 }
 
 }  // namespace

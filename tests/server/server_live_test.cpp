@@ -13,8 +13,6 @@
 namespace strata::server::live {
 namespace {
 
-using mapping::TileId;
-
 /// `target_template` with {z}, {x}, {y} replaced.
 std::string TileTarget(std::string target_template, const TileId& t) {
   for (const auto& [key, value] :

@@ -54,7 +54,7 @@ TEST_F(LiveServer, WsSubscriberHearsOfTheVersionAPostedLogCommitted) {
   const json tj = json::parse(c.Get("/tiles/dem.json").body());
   json top_zoom = tj;
   top_zoom["maxzoom"] = tj["minzoom"];
-  const mapping::TileId top = CentreTile(top_zoom);
+  const TileId top = CentreTile(top_zoom);
   const std::string top_target = "/tiles/dem/" + top.ToString() + ".png";
   const Response before = c.Get(top_target);
   ASSERT_EQ(before.result_int(), 200) << before.body();
@@ -81,7 +81,7 @@ TEST_F(LiveServer, WsSubscriberHearsOfTheVersionAPostedLogCommitted) {
   ASSERT_FALSE(m["changed"]["dem"].empty());
   for (const auto& t : m["changed"]["dem"]) {
     ASSERT_EQ(t.size(), 3u);
-    EXPECT_TRUE(mapping::IsValidTile({t[0], t[1], t[2]})) << t;
+    EXPECT_TRUE(IsValidTile({t[0], t[1], t[2]})) << t;
   }
   EXPECT_EQ(Latest(port), id);
   // The version wrote mesh tiles too, which the subscription left out.

@@ -103,7 +103,7 @@ TEST_F(TlsServer, HttpsServesTileJsonAndTilesOnOneKeepAliveConnection) {
   const Response tj = get("/tiles/dem.json");
   ASSERT_EQ(tj.result_int(), 200) << tj.body();
   const json j = json::parse(tj.body());
-  const mapping::TileId t = CentreTile(j);
+  const TileId t = CentreTile(j);
   const Response png = get("/tiles/dem/" + t.ToString() + ".png");
   ASSERT_EQ(png.result_int(), 200);
   EXPECT_EQ(png[http::field::content_type], "image/png");

@@ -10,7 +10,7 @@
 #include <map>
 #include <sstream>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 
 namespace strata::client {
 
@@ -44,7 +44,7 @@ std::map<std::string, Known> LoadKnown(const fs::path& file) {
     const char* ve = line.data() + line.size();
     const auto [end, ec] = std::from_chars(vb, ve, v);
     if (ec != std::errc() || end != ve || v < 1) continue;
-    if (!mapping::ParseTileId(line.substr(0, a))) continue;
+    if (!ParseTileId(line.substr(0, a))) continue;
     out[line.substr(0, a)] = {line.substr(a + 1, b - a - 1), v};
   }
   return out;
@@ -160,13 +160,13 @@ Result<FetchReport> Fetch(Client& client, const FetchOptions& o, const FetchProg
   if (ec) return MakeError(ErrorCode::kIo, "create " + state.string() + ": " + ec.message());
   std::map<std::string, Known> known = LoadKnown(state / kEtags);
 
-  std::vector<mapping::TileId> plan;
+  std::vector<TileId> plan;
   if (box[0] < box[2] && box[1] < box[3]) {
-    mapping::MercatorRect r;
-    mapping::LonLatToMercator(box[0], box[1], r.x0, r.y0);
-    mapping::LonLatToMercator(box[2], box[3], r.x1, r.y1);
+    MercatorRect r;
+    LonLatToMercator(box[0], box[1], r.x0, r.y0);
+    LonLatToMercator(box[2], box[3], r.x1, r.y1);
     for (int z = z0; z <= z1; ++z) {
-      const auto range = mapping::RangeOf(r, z);
+      const auto range = RangeOf(r, z);
       if (static_cast<uint64_t>(range.count()) + plan.size() > o.max_tiles)
         return MakeError(ErrorCode::kInvalidArgument, "the bbox and zooms make more than " +
                                                           std::to_string(o.max_tiles) +

@@ -13,8 +13,8 @@
 #include <random>
 
 #include "beast_run.h"
-#include "strata/mapping/tiles.h"
-#include "strata/server/subscription.h"
+#include "strata/core/tiles.h"
+#include "strata/core/ws_messages.h"
 
 namespace strata::client {
 
@@ -36,15 +36,15 @@ json SubscribeMessage(const WatchOptions& w) {
 namespace {
 
 /// The subscription as the server applies it, for filtering catch-up versions alike.
-server::Subscription FilterOf(const WatchOptions& w) {
-  server::Subscription s;
+Subscription FilterOf(const WatchOptions& w) {
+  Subscription s;
   s.layers = w.layers;
   std::sort(s.layers.begin(), s.layers.end());
   if (w.bbox) {
     s.west_deg = (*w.bbox)[0];
-    s.south_deg = std::max((*w.bbox)[1], -server::kMaxMercatorLat_deg);
+    s.south_deg = std::max((*w.bbox)[1], -kMaxMercatorLat_deg);
     s.east_deg = (*w.bbox)[2];
-    s.north_deg = std::min((*w.bbox)[3], server::kMaxMercatorLat_deg);
+    s.north_deg = std::min((*w.bbox)[3], kMaxMercatorLat_deg);
   }
   if (w.zooms) {
     s.min_zoom = (*w.zooms)[0];
@@ -100,7 +100,7 @@ Result<void> Watcher::Run(const std::function<void(const WatchEvent&)>& on_event
     session_ = session;
   }
   Session& s = *session;
-  const server::Subscription filter = FilterOf(watch_);
+  const Subscription filter = FilterOf(watch_);
   const std::string subscribe = SubscribeMessage(watch_).dump();
   Client http_client(endpoint_, options_);
   std::mt19937 rng(std::random_device{}());
@@ -123,7 +123,7 @@ Result<void> Watcher::Run(const std::function<void(const WatchEvent&)>& on_event
       if (id <= *last || (until && id > until)) continue;
       auto changes = http_client.GetJson("/api/v1/versions/" + std::to_string(id) + "/changes");
       if (!changes) return changes.error();
-      std::map<std::string, std::vector<mapping::TileId>> changed;
+      std::map<std::string, std::vector<TileId>> changed;
       for (const char* key : {"changed", "removed"}) {
         if (!changes->contains(key)) continue;
         for (const auto& [layer, tiles] : (*changes)[key].items())
@@ -131,7 +131,7 @@ Result<void> Watcher::Run(const std::function<void(const WatchEvent&)>& on_event
             changed[layer].push_back({t.at(0).get<int>(), t.at(1).get<int>(), t.at(2).get<int>()});
       }
       for (auto& [layer, tiles] : changed) std::sort(tiles.begin(), tiles.end());
-      json m = json::parse(server::VersionMessage(id, changed, &filter));
+      json m = json::parse(VersionMessage(id, changed, &filter));
       m["catch_up"] = true;
       emit_message(std::move(m));
       *last = id;

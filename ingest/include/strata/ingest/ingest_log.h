@@ -22,6 +22,9 @@ namespace strata::ingest {
 
 struct IngestOptions {
   std::string log_path;
+  /// The log's name in its versions' provenance ("" = the file name of log_path): the
+  /// server gives the name the uploader sent, not its staging file's.
+  std::string log_name;
   std::string store_dir;       ///< created from the log header's site if missing
   std::string poses_path;      ///< TUM T_map_body; empty = the log's pose records, else localize
   double version_every_s = 0;  ///< 0 = one version per log

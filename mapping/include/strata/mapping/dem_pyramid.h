@@ -12,7 +12,7 @@
 #include "strata/mapping/dem_tile.h"
 #include "strata/mapping/heightmap.h"
 #include "strata/mapping/site_frame.h"
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/result.h"
 
 namespace strata::mapping {

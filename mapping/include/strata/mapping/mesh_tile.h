@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "strata/mapping/site_frame.h"
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 

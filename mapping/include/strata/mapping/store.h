@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/mapping/version.h"
 #include "strata/result.h"

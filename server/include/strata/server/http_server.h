@@ -39,6 +39,12 @@ struct ServerOptions {
   size_t max_ws_message_bytes = 4096;             ///< client text messages on /ws
   size_t max_ws_ingest_frame_bytes = 64 << 20;    ///< one record on WS /ingest
   size_t ws_queue_messages = 64;  ///< per subscriber; beyond it the queue collapses to a resync
+  /// A subscriber whose queue is full while one write has not completed for this long is
+  /// dropped (it reads nothing).
+  std::chrono::milliseconds ws_stall_timeout{30'000};
+  /// SO_SNDBUF of every accepted socket (Linux doubles it and stops autotuning it): the
+  /// kernel memory a client that never reads can hold.
+  int socket_send_buffer_bytes = 256 * 1024;
   int max_connections = 4096;
   std::chrono::milliseconds read_timeout{30'000};    ///< a request's header and body
   std::chrono::milliseconds idle_timeout{60'000};    ///< keep-alive between requests

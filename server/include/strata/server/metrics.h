@@ -7,7 +7,9 @@
 ///   - strata_http_request_duration_seconds{route}         histogram (kLatencyBuckets_s)
 ///   - strata_http_response_bytes_total{route}             counter
 ///   - strata_ws_clients                                   gauge
-///   - strata_ws_messages_total{type}                      counter (messages sent)
+///   - strata_ws_messages_total{type}                      counter (messages sent; type
+///                                                         "dropped": subscribers dropped
+///                                                         for reading nothing)
 ///   - strata_ingest_records_total{result}                 counter
 ///   - strata_ingest_lag_seconds                           gauge
 ///   - strata_ingests_pending                              gauge (POSTed logs queued or

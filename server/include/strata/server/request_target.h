@@ -21,7 +21,7 @@
 #include <string_view>
 #include <vector>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/result.h"
 
 namespace strata::server {
@@ -68,7 +68,7 @@ Result<Target> ParseTarget(std::string_view target);
 
 /// A tile route's coordinates and file extension.
 struct TileRequest {
-  mapping::TileId tile;
+  TileId tile;
   std::string extension;  ///< without the dot: "png"
 };
 

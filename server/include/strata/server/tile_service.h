@@ -17,7 +17,7 @@
 
 #include "strata/mapping/dem_tile.h"
 #include "strata/mapping/store.h"
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/mapping/verify.h"
 #include "strata/mapping/volumes.h"
 #include "strata/result.h"
@@ -41,14 +41,14 @@ struct ServiceConfig {
 struct LayerBounds {
   bool any = false;  ///< false until a version wrote a tile
   int min_zoom = 0, native_zoom = 0;
-  mapping::MercatorRect mercator;
+  MercatorRect mercator;
   double west = 0, south = 0, east = 0, north = 0;  ///< degrees
   /// Whether a tile is inside the bounds (any zoom).
-  bool Inside(const mapping::TileId& t) const;
+  bool Inside(const TileId& t) const;
   /// Whether a tile is served: inside the bounds at a zoom no deeper than the native one
   /// (it is then served whole). Any other tile is answered 204 without a store look-up
   /// or a cache entry.
-  bool Serves(const mapping::TileId& t) const;
+  bool Serves(const TileId& t) const;
 };
 
 enum class DemFormat { kPng, kGeoTiff, kF32 };
@@ -58,7 +58,7 @@ enum class DiffFormat { kPng, kF32 };
 struct DiffReport {
   int64_t from = 0, to = 0;
   mapping::VolumeReport volumes;
-  std::vector<mapping::TileId> changed_native;  ///< native-zoom DEM tiles that differ
+  std::vector<TileId> changed_native;  ///< native-zoom DEM tiles that differ
 };
 
 class TileService {
@@ -89,14 +89,14 @@ class TileService {
   /// Inside them a tile is always whole: one without a row is all nodata (float
   /// encodings) or the neighbour-filled encoding of nothing (PNG).
   /// Errors: kNotFound (version), kCorrupt (a stored row).
-  Result<std::optional<Blob>> DemTile(const mapping::TileId& id, DemFormat format,
+  Result<std::optional<Blob>> DemTile(const TileId& id, DemFormat format,
                                       mapping::DemEncoding encoding, int64_t version) const;
   /// A mesh tile (GLB) as of `version`; nullopt where there is none, and at once (no
   /// look-up) outside the mesh footprint and zooms.
-  Result<std::optional<Blob>> MeshTile(const mapping::TileId& id, int64_t version) const;
+  Result<std::optional<Blob>> MeshTile(const TileId& id, int64_t version) const;
   /// Height change from `from` to `to` in a DEM tile: float32 (to - from, NaN where not
   /// observed in both) or a colour PNG (DiffColour). nullopt outside the bounds.
-  Result<std::optional<Blob>> DiffTile(const mapping::TileId& id, DiffFormat format, int64_t from,
+  Result<std::optional<Blob>> DiffTile(const TileId& id, DiffFormat format, int64_t from,
                                        int64_t to) const;
   /// Cut/fill over the site between two versions (both reconstructed; the last few pairs
   /// are cached). Errors: kNotFound, the store's.

@@ -11,7 +11,7 @@
 #include <optional>
 #include <string>
 
-namespace strata::mapping {
+namespace strata {
 
 inline constexpr int kMaxZoom = 30;
 
@@ -66,4 +66,4 @@ int OverviewZoom(const MercatorRect& r, int native);
 /// Parses "z/x/y" (decimal, no signs); nullopt for junk or an invalid tile.
 std::optional<TileId> ParseTileId(const std::string& s);
 
-}  // namespace strata::mapping
+}  // namespace strata

@@ -1,6 +1,6 @@
 // WebMercatorQuad tile math against published values (OGC 17-083r4 Annex D.1, the OSM
 // slippy-map formulas) and round trips.
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 
 #include <gtest/gtest.h>
 

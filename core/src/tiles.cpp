@@ -1,10 +1,10 @@
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 
 #include <algorithm>
 #include <charconv>
 #include <cmath>
 
-namespace strata::mapping {
+namespace strata {
 namespace {
 
 constexpr double kR = 6378137.0;
@@ -108,4 +108,4 @@ std::optional<TileId> ParseTileId(const std::string& s) {
   return t;
 }
 
-}  // namespace strata::mapping
+}  // namespace strata

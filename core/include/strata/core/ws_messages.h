@@ -25,10 +25,10 @@
 #include <string_view>
 #include <vector>
 
-#include "strata/mapping/tiles.h"
+#include "strata/core/tiles.h"
 #include "strata/result.h"
 
-namespace strata::server {
+namespace strata {
 
 /// Largest client text message accepted, bytes.
 inline constexpr std::size_t kMaxWsMessageBytes = 4096;
@@ -45,14 +45,14 @@ struct Subscription {
   double west_deg = -180, south_deg = -kMaxMercatorLat_deg;
   double east_deg = 180, north_deg = kMaxMercatorLat_deg;
   /// Zoom range, inclusive.
-  int min_zoom = 0, max_zoom = mapping::kMaxZoom;
+  int min_zoom = 0, max_zoom = kMaxZoom;
 
   /// Whether `layer` is subscribed.
   bool WantsLayer(std::string_view layer) const;
   /// Whether a change of `tile` in `layer` is wanted: the layer is subscribed, z is in
   /// [min_zoom, max_zoom] and the tile's bounds intersect the bbox (closed rectangles,
   /// so a tile that only touches the bbox edge counts). False for an invalid tile.
-  bool Wants(std::string_view layer, const mapping::TileId& tile) const;
+  bool Wants(std::string_view layer, const TileId& tile) const;
 };
 
 /// The kinds of client message.
@@ -79,7 +79,7 @@ Result<ClientMessage> ParseClientMessage(std::string_view text,
 /// The message is produced even when nothing is left, so every client learns every
 /// version id. Layers in map order; tiles in the given order.
 std::string VersionMessage(int64_t id,
-                           const std::map<std::string, std::vector<mapping::TileId>>& changed,
+                           const std::map<std::string, std::vector<TileId>>& changed,
                            const Subscription* filter);
 /// {"type":"resync","version":N}: the client missed messages and should re-fetch.
 std::string ResyncMessage(int64_t version);
@@ -102,4 +102,4 @@ std::string PongMessage();
 /// {"type":"error","message":...} for a client message that was refused.
 std::string ErrorMessage(std::string_view message);
 
-}  // namespace strata::server
+}  // namespace strata

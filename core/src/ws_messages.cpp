@@ -1,10 +1,10 @@
-#include "strata/server/subscription.h"
+#include "strata/core/ws_messages.h"
 
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-namespace strata::server {
+namespace strata {
 namespace {
 
 using nlohmann::json;
@@ -68,9 +68,9 @@ Result<void> ParseZooms(const json& j, Subscription& s) {
   // nlohmann stores non-negative integers as unsigned; negatives and 1.5 fail here.
   if (!j.is_array() || j.size() != 2 || !j[0].is_number_unsigned() || !j[1].is_number_unsigned() ||
       j[0].get<uint64_t>() > j[1].get<uint64_t>() ||
-      j[1].get<uint64_t>() > static_cast<uint64_t>(mapping::kMaxZoom)) {
+      j[1].get<uint64_t>() > static_cast<uint64_t>(kMaxZoom)) {
     return Bad("subscribe: \"zooms\" must be [z0, z1], integers with 0 <= z0 <= z1 <= " +
-               std::to_string(mapping::kMaxZoom));
+               std::to_string(kMaxZoom));
   }
   s.min_zoom = static_cast<int>(j[0].get<uint64_t>());
   s.max_zoom = static_cast<int>(j[1].get<uint64_t>());
@@ -83,14 +83,14 @@ bool Subscription::WantsLayer(std::string_view layer) const {
   return layers.empty() || std::binary_search(layers.begin(), layers.end(), layer);
 }
 
-bool Subscription::Wants(std::string_view layer, const mapping::TileId& tile) const {
-  if (!mapping::IsValidTile(tile) || tile.z < min_zoom || tile.z > max_zoom) return false;
+bool Subscription::Wants(std::string_view layer, const TileId& tile) const {
+  if (!IsValidTile(tile) || tile.z < min_zoom || tile.z > max_zoom) return false;
   if (!WantsLayer(layer)) return false;
   // Tile bounds in degrees (mapping/tiles.h), then closed-rectangle intersection.
-  const mapping::MercatorRect r = mapping::TileBounds(tile);
+  const MercatorRect r = TileBounds(tile);
   double lon0, lat0, lon1, lat1;
-  mapping::MercatorToLonLat(r.x0, r.y0, lon0, lat0);
-  mapping::MercatorToLonLat(r.x1, r.y1, lon1, lat1);
+  MercatorToLonLat(r.x0, r.y0, lon0, lat0);
+  MercatorToLonLat(r.x1, r.y1, lon1, lat1);
   if (lat0 > north_deg + kEdgeEps_deg || lat1 < south_deg - kEdgeEps_deg) return false;
   const auto overlaps = [&](double w, double e) {
     return lon0 <= e + kEdgeEps_deg && lon1 >= w - kEdgeEps_deg;
@@ -137,13 +137,13 @@ Result<ClientMessage> ParseClientMessage(std::string_view text,
 }
 
 std::string VersionMessage(int64_t id,
-                           const std::map<std::string, std::vector<mapping::TileId>>& changed,
+                           const std::map<std::string, std::vector<TileId>>& changed,
                            const Subscription* filter) {
   ordered_json layers = ordered_json::object();
   for (const auto& [layer, tiles] : changed) {
     if (filter && !filter->WantsLayer(layer)) continue;
     ordered_json list = ordered_json::array();
-    for (const mapping::TileId& t : tiles) {
+    for (const TileId& t : tiles) {
       if (!filter || filter->Wants(layer, t)) list.push_back({t.z, t.x, t.y});
     }
     if (!list.empty()) layers[layer] = std::move(list);
@@ -169,4 +169,4 @@ std::string ErrorMessage(std::string_view message) {
   return Dump(ordered_json{{"type", "error"}, {"message", std::string(message)}});
 }
 
-}  // namespace strata::server
+}  // namespace strata

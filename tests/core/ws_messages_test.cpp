@@ -1,6 +1,6 @@
 // WebSocket messages: subscribe parsing and validation, Wants() against tiles inside and
 // outside a bbox and zoom range, and the server's message shapes (DESIGN.md section 8).
-#include "strata/server/subscription.h"
+#include "strata/core/ws_messages.h"
 
 #include <gtest/gtest.h>
 
@@ -10,8 +10,6 @@
 
 namespace strata::server {
 namespace {
-
-using mapping::TileId;
 using nlohmann::json;
 
 constexpr std::array<std::string_view, 3> kLayers = {"dem", "mesh", "diff"};
@@ -19,8 +17,8 @@ constexpr std::array<std::string_view, 3> kLayers = {"dem", "mesh", "diff"};
 // The tile of zoom z containing a lon/lat point.
 TileId At(double lon, double lat, int z) {
   double x, y;
-  mapping::LonLatToMercator(lon, lat, x, y);
-  return mapping::TileAt(x, y, z);
+  LonLatToMercator(lon, lat, x, y);
+  return TileAt(x, y, z);
 }
 
 Subscription Sub(std::string_view text) {
@@ -47,7 +45,7 @@ TEST(ParseClientMessage, DefaultsAreEverything) {
   const Subscription s = Sub(R"({"type":"subscribe"})");
   EXPECT_TRUE(s.layers.empty());
   EXPECT_EQ(s.min_zoom, 0);
-  EXPECT_EQ(s.max_zoom, mapping::kMaxZoom);
+  EXPECT_EQ(s.max_zoom, kMaxZoom);
   for (std::string_view layer : kLayers) EXPECT_TRUE(s.WantsLayer(layer));
   for (const TileId& t : {TileId{0, 0, 0}, TileId{30, 0, 0},
                           TileId{30, (1 << 30) - 1, (1 << 30) - 1}, TileId{12, 2047, 1500}}) {
@@ -143,10 +141,10 @@ TEST(Subscription, EveryTileOfTheRangeMatchesBruteForce) {
   int wanted = 0;
   for (int x = 0; x < 16; ++x) {
     for (int y = 0; y < 16; ++y) {
-      const mapping::MercatorRect r = mapping::TileBounds({4, x, y});
+      const MercatorRect r = TileBounds({4, x, y});
       double lon0, lat0, lon1, lat1;
-      mapping::MercatorToLonLat(r.x0, r.y0, lon0, lat0);
-      mapping::MercatorToLonLat(r.x1, r.y1, lon1, lat1);
+      MercatorToLonLat(r.x0, r.y0, lon0, lat0);
+      MercatorToLonLat(r.x1, r.y1, lon1, lat1);
       const bool expect = lon0 <= 40 && lon1 >= 10 && lat0 <= 15 && lat1 >= -20;
       EXPECT_EQ(s.Wants("diff", {4, x, y}), expect) << x << "," << y;
       wanted += expect;
