@@ -7,6 +7,7 @@
 #include "commands.h"
 #include "progress.h"
 #include "strata/ingest/ingest_log.h"
+#include "strata/mapping/head.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
 #include "strata/mapping/verify.h"
@@ -90,13 +91,19 @@ json VersionJson(const mapping::VersionRecord& v) {
       {"hash", mapping::ToHex(v.hash)}};
 }
 
-void RunVersions(const std::string& dir, bool as_json, bool public_key) {
+void RunVersions(const std::string& dir, bool as_json, bool public_key, bool head) {
   auto store = Unwrap(mapping::OpenSqliteStore(dir, mapping::OpenMode::kRead));
   if (public_key) {
     std::printf("%s", store->public_key_pem().c_str());
     return;
   }
   const auto versions = Unwrap(store->Versions());
+  if (head) {
+    if (versions.empty()) throw DataError("store " + dir + " has no versions: no head yet");
+    std::printf("%s\n",
+                mapping::HeadJson(mapping::HeadOf(versions.back(), store->site().name)).c_str());
+    return;
+  }
   if (as_json) {
     json j = json::array();
     for (const auto& v : versions) j.push_back(VersionJson(v));
@@ -114,7 +121,8 @@ void RunVersions(const std::string& dir, bool as_json, bool public_key) {
   if (versions.empty()) std::printf("(no versions)\n");
 }
 
-void RunVerify(const std::string& dir, const std::string& pubkey_path) {
+void RunVerify(const std::string& dir, const std::string& pubkey_path,
+               const std::string& head_path) {
   auto store = Unwrap(mapping::OpenSqliteStore(dir, mapping::OpenMode::kRead));
   std::string pem = store->public_key_pem();
   if (!pubkey_path.empty()) {
@@ -126,6 +134,16 @@ void RunVerify(const std::string& dir, const std::string& pubkey_path) {
   const auto r = mapping::VerifyStore(*store, key);
   if (!r.ok)
     throw DataError("version " + std::to_string(r.first_bad) + " fails verification: " + r.problem);
+  if (!head_path.empty()) {
+    std::ifstream in(head_path);
+    if (!in) throw DataError("cannot read " + head_path);
+    const auto head = mapping::ParseHead(std::string(std::istreambuf_iterator<char>(in), {}));
+    if (!head) throw DataError(head_path + ": " + head.error().message);
+    if (auto ok = mapping::CheckHead(*store, key, *head); !ok)
+      throw DataError(head_path + ": " + ok.error().message);
+    std::printf("ok: the store still reaches the head of %s (version %lld)\n", head_path.c_str(),
+                (long long)head->version);
+  }
   std::printf(
       "ok: %lld versions, hash chain, delta hashes and signatures verified%s\n",
       (long long)r.versions,
@@ -220,7 +238,7 @@ void RegisterStoreCommands(CLI::App& app) {
 
   struct VersionsOptions {
     std::string store;
-    bool json = false, public_key = false;
+    bool json = false, public_key = false, head = false;
   };
   auto vo = std::make_shared<VersionsOptions>();
   auto* versions = app.add_subcommand("versions", "List the versions of a store");
@@ -228,15 +246,26 @@ void RegisterStoreCommands(CLI::App& app) {
   versions->add_flag("--json", vo->json, "as JSON");
   versions->add_flag("--public-key", vo->public_key,
                      "print the site's public key (PEM) instead, to publish for auditors");
-  versions->callback([vo] { RunVersions(vo->store, vo->json, vo->public_key); });
+  versions->add_flag("--head", vo->head,
+                     "print the signed head (the latest version's id, hash, commit time and "
+                     "signature) as JSON, for an auditor to keep and check with verify --head");
+  versions->callback([vo] { RunVersions(vo->store, vo->json, vo->public_key, vo->head); });
 
-  auto so = std::make_shared<std::pair<std::string, std::string>>();
+  struct VerifyOptions {
+    std::string store, pubkey, head;
+  };
+  auto so = std::make_shared<VerifyOptions>();
   auto* verify =
       app.add_subcommand("verify", "Check a store's hash chain, delta hashes and signatures");
-  verify->add_option("--store", so->first, "store directory")->required();
-  verify->add_option("--pubkey", so->second, "the site's published public key (PEM)")
+  verify->add_option("--store", so->store, "store directory")->required();
+  verify->add_option("--pubkey", so->pubkey, "the site's published public key (PEM)")
       ->check(CLI::ExistingFile);
-  verify->callback([so] { RunVerify(so->first, so->second); });
+  verify
+      ->add_option("--head", so->head,
+                   "a head kept from `versions --head` or GET /api/v1/head: fail if the "
+                   "store no longer reaches it (a rollback or a rewritten history)")
+      ->check(CLI::ExistingFile);
+  verify->callback([so] { RunVerify(so->store, so->pubkey, so->head); });
 }
 
 }  // namespace strata::apps

@@ -15,6 +15,7 @@ add_library(strata_mapping STATIC
   src/products.cpp
   src/dem_tile_pack.cpp
   src/verify.cpp
+  src/head.cpp
   src/dem_tile.cpp
   src/dem_pyramid.cpp
   src/volumes.cpp

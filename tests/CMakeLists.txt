@@ -20,6 +20,7 @@ strata_test(ingest_sim_test SOURCES ingest/scan_prep_test.cpp ingest/consistency
   ingest/ingest_resume_test.cpp
   LIBS strata::ingest strata::sim)
 strata_test(mapping_test SOURCES mapping/frames_test.cpp mapping/tsdf_test.cpp mapping/store_test.cpp
+  mapping/head_test.cpp
   mapping/products_store_test.cpp LIBS strata::mapping SQLite::SQLite3)
 strata_test(deps_test SOURCES deps/deps_test.cpp deps/deps_pcl_test.cpp
   LIBS Eigen3::Eigen OpenVDB::openvdb TBB::tbb draco::draco meshoptimizer::meshoptimizer

@@ -2,6 +2,7 @@
 #include <charconv>
 
 #include "routes.h"
+#include "strata/mapping/head.h"
 
 namespace strata::server::routes {
 namespace {
@@ -204,6 +205,18 @@ HttpResponse Verify(const Call& c) {
                 {"parent links", "delta hashes", "tile hashes", "tiles hashes", "version hashes",
                  "Ed25519 signatures"}}},
               "/api/v1/verify");
+}
+
+HttpResponse HeadRoute(const Call& c) {
+  const std::string route = "/api/v1/head";
+  const int64_t latest = c.ctx.service->latest();
+  if (latest == 0) return ErrorResponse(404, "no versions yet: no head", route);
+  auto v = c.ctx.service->Version(latest);
+  if (!v) return ErrorResponse(v.error(), route);
+  HttpResponse r =
+      Json(json::parse(mapping::HeadJson(mapping::HeadOf(*v, c.ctx.service->site().name))), route);
+  r.headers.emplace_back("Cache-Control", "no-cache");
+  return r;
 }
 
 HttpResponse WsTicket(const Call& c) {

@@ -384,8 +384,13 @@ HttpResponse Answer(const HttpRequest& req, const Resolution& res, HandlerContex
     case Kind::kRoute: {
       const Route& route = *res.route;
       const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
-      if (route.access == Access::kRead && reads_need_token && !Authenticate(req, ctx)) {
+      const auto who = route.access == Access::kOpen ? std::nullopt : Authenticate(req, ctx);
+      if (route.access == Access::kRead && reads_need_token && !who) {
         r = ErrorResponse(401, "this server needs a token to read", "unauthorized");
+      } else if (route.access == Access::kIngest && !who) {
+        r = ErrorResponse(401, "this route needs a token with the ingest role", "unauthorized");
+      } else if (route.access == Access::kIngest && !Allows(who->role, Role::kIngest)) {
+        r = ErrorResponse(403, "token '" + who->name + "' has no ingest role", "forbidden");
       } else if (!route.handle) {  // served by the HTTP session itself
         r = route.body == BodyKind::kWebSocket
                 ? ErrorResponse(426, std::string(route.name) + " is a WebSocket route",

@@ -95,11 +95,12 @@ inline std::optional<std::pair<int, std::string>> CheckFraming(const http::reque
       while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.remove_suffix(1);
       std::string c(item);
       for (char& ch : c) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-      codings.push_back(std::move(c));
+      if (!c.empty()) codings.push_back(std::move(c));  // RFC 9110 5.6.1: empty elements ignored
       pos = comma + 1;
     }
   }
-  if (codings.back() != "chunked" || std::count(codings.begin(), codings.end(), "chunked") != 1)
+  if (codings.empty() || codings.back() != "chunked" ||
+      std::count(codings.begin(), codings.end(), "chunked") != 1)
     return std::pair<int, std::string>(
         400, "Transfer-Encoding must end in chunked, once (the body's length is unknown)");
   for (const auto& c : codings) {

@@ -150,6 +150,15 @@ void AllowHosts(HandlerContext& ctx, const std::vector<std::string>& configured,
     ctx.allowed_hosts.push_back(name(bound));
     ctx.default_base = scheme + name(bound);
   }
+  // On the scheme's default port a Host comes without one.
+  if (port == (ctx.tls ? 443 : 80)) {
+    const size_t n = ctx.allowed_hosts.size();
+    for (size_t i = 0; i < n; ++i) {
+      const std::string& h = ctx.allowed_hosts[i];
+      if (h.size() > p.size() && h.compare(h.size() - p.size(), p.size(), p) == 0)
+        ctx.allowed_hosts.push_back(h.substr(0, h.size() - p.size()));
+    }
+  }
 }
 
 }  // namespace
@@ -161,6 +170,9 @@ Server::~Server() {
 }
 
 Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
+  // Past a file-size limit (ulimit -f) a staged upload's write fails with EFBIG (answered
+  // 507) instead of the signal ending the process.
+  std::signal(SIGXFSZ, SIG_IGN);
   auto state = SharedState::Make(options);
   if (!state) return state.error();
   auto impl = std::make_shared<Impl>(options.threads);
@@ -245,9 +257,6 @@ void Server::Wait() {
 
 Result<void> Server::Run(const ServerOptions& options,
                          const std::function<void(uint16_t)>& on_listening) {
-  // Past a file-size limit (ulimit -f) a staged upload's write fails with EFBIG (answered
-  // 507) instead of the signal ending the server.
-  std::signal(SIGXFSZ, SIG_IGN);
   auto server = Start(options);
   if (!server) return server.error();
   if (on_listening) on_listening((*server)->port());

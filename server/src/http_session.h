@@ -143,7 +143,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     if (IsMalformedBody(ec)) return SendError(400, "malformed body: " + ec.message(), false);
     if (ec) return DoClose();
     const Route* route = resolution_.route;
-    if (!route || !route->slow || !state_->run_slow)
+    // A request the route's access refuses is answered here (401), never queued for the
+    // pool: anonymous floods of a slow route on a token server take no slot.
+    if (!route || !route->slow || !state_->run_slow || !Allowed(*route))
       return Send(Answer(request_, resolution_, state_->context));
     // Seconds of work (reconstructing two versions for a diff, hashing every row): on
     // the pool, the answer posted back to this connection's strand. The connection reads
@@ -163,6 +165,14 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     });
   }
 
+  /// Whether the request's credentials meet its route's access (Answer checks it again).
+  bool Allowed(const Route& route) const {
+    if (route.access == Access::kOpen) return true;
+    if (route.access == Access::kRead && !state_->ReadsNeedToken()) return true;
+    const auto who = Authenticate(request_, state_->context);
+    return who && (route.access == Access::kRead || Allows(who->role, Role::kIngest));
+  }
+
   /// A cached answer for a bodyless GET, written at once; false (and the key noted for
   /// Send to fill, if the route turns out cacheable) if there is none. The key is the raw
   /// target: only answers of cacheable routes are ever put in, so a hit needs no route.
@@ -175,7 +185,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
         state_->ReadsNeedToken())
       return false;
     const auto ae = h.find(http::field::accept_encoding);
-    const bool gzip = ae != h.end() && ae->value().find("gzip") != beast::string_view::npos;
+    std::string accept = ae == h.end() ? std::string() : std::string(ae->value());
+    for (char& ch : accept) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    const bool gzip = accept.find("gzip") != std::string::npos;  // as AcceptsGzip decides
     latest_ = state_->service->latest();
     key_.assign(target.data(), target.size());
     key_ += gzip ? "\n1\n" : "\n0\n";
@@ -238,7 +250,8 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(403, "token '" + who->name + "' has no ingest role", false);
     if (header_->content_length().value_or(0) > state_->options.max_ingest_bytes)
       return SendError(413, "log larger than the ingest limit", false);
-    auto name = UploadName(resolution_.target, ++state_->uploads);
+    const uint64_t upload = ++state_->uploads;  // one number for the name and the file
+    auto name = UploadName(resolution_.target, upload);
     if (!name) return SendError(400, name.error().message, false);
     upload_name_ = std::move(*name);
     // Streamed to a file in the store (never buffered whole), then the same pipeline as
@@ -251,7 +264,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(
           503, "this server cannot stage uploads (" + fec.message() + "): ingest is unavailable",
           false);
-    const std::string path = (dir / ("post-" + std::to_string(state_->uploads.load()) + "-" +
+    const std::string path = (dir / ("post-" + std::to_string(upload) + "-" +
                                      std::to_string(::getpid()) + ".slog"))
                                  .string();
     file_.emplace(std::move(*header_));
@@ -278,24 +291,34 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     ReadIngestBody();
   }
 
+  /// An upload is read a piece at a time, each with its own read_timeout: a slow link
+  /// that keeps sending is never cut (a 6 MB log at 150 kB/s was closed at 30 s), one
+  /// that stops is.
   void ReadIngestBody() {
-    http::async_read(
+    Lowest().expires_after(state_->options.read_timeout);
+    http::async_read_some(
         stream_, buffer_, *file_,
-        beast::bind_front_handler(&HttpSession::OnIngestBody, this->shared_from_this()));
+        beast::bind_front_handler(&HttpSession::OnIngestPiece, this->shared_from_this()));
+  }
+
+  void OnIngestPiece(beast::error_code ec, size_t bytes) {
+    if (!ec && !file_->is_done()) return ReadIngestBody();
+    OnIngestBody(ec, bytes);
   }
 
   void OnIngestBody(beast::error_code ec, size_t) {
     beast::error_code close_ec;  // not `ec`: the read's error must survive the close
     file_->get().body().file().close(close_ec);
+    std::error_code fec;  // a failed unlink (a read-only disk) must not throw out of here
     if (!ec && close_ec) {
-      std::filesystem::remove(path_);
+      std::filesystem::remove(path_, fec);
       return SendError(500, "cannot stage the upload: " + close_ec.message(), false);
     }
     if (ec == http::error::body_limit) {
-      std::filesystem::remove(path_);
+      std::filesystem::remove(path_, fec);
       return SendError(413, "log larger than the ingest limit", false);
     }
-    if (ec) std::filesystem::remove(path_);
+    if (ec) std::filesystem::remove(path_, fec);
     if (IsMalformedBody(ec)) return SendError(400, "malformed body: " + ec.message(), false);
     if (IsStagingFailure(ec))  // the disk, not the client: a file-size limit, a full disk
       return SendError(507, "the server could not stage the upload: " + ec.message(), false);

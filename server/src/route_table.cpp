@@ -21,6 +21,7 @@ const std::vector<Route>& RouteTable() {
       {"GET",  {"api", "v1", "versions", "*", "changes"},  "/api/v1/versions/{id}/changes",  Access::kRead,  false, false, BodyKind::kSmall, Changes},
       {"GET",  {"api", "v1", "diff"},                      "/api/v1/diff",                   Access::kRead,  true,  false, BodyKind::kSmall, Diff},
       {"GET",  {"api", "v1", "verify"},                    "/api/v1/verify",                 Access::kRead,  true,  false, BodyKind::kSmall, Verify},
+      {"GET",  {"api", "v1", "head"},                      "/api/v1/head",                   Access::kRead,  false, false, BodyKind::kSmall, HeadRoute},
       {"GET",  {"tiles", "dem", "*", "*", "*"},            "/tiles/dem/{z}/{x}/{y}",         Access::kRead,  false, true,  BodyKind::kSmall, DemTileRoute},
       {"GET",  {"tiles", "mesh", "*", "*", "*"},           "/tiles/mesh/{z}/{x}/{y}",        Access::kRead,  false, true,  BodyKind::kSmall, MeshTileRoute},
       {"GET",  {"tiles", "diff", "*", "*", "*"},           "/tiles/diff/{z}/{x}/{y}",        Access::kRead,  true,  false, BodyKind::kSmall, DiffTileRoute},

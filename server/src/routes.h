@@ -42,6 +42,7 @@ HttpResponse Version(const Call& c);
 HttpResponse Changes(const Call& c);
 HttpResponse Diff(const Call& c);
 HttpResponse Verify(const Call& c);
+HttpResponse HeadRoute(const Call& c);
 HttpResponse WsTicket(const Call& c);
 
 }  // namespace strata::server::routes

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstdlib>
@@ -160,13 +161,29 @@ void SharedState::Untrack(Stoppable* c) {
 
 namespace {
 
-/// `text` with every occurrence of each pair's first string replaced by its second.
+/// Whether `c` can continue a path (so that a match of a shorter path inside a longer one,
+/// or of "store" inside a word, is not one).
+bool PathChar(char c) {
+  return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+}
+
+/// `text` with every occurrence of each pair's first string, as a whole path (not inside
+/// a longer name), replaced by its second.
 std::string Redacted(std::string text,
                      std::initializer_list<std::pair<std::string, std::string>> pairs) {
   for (const auto& [from, to] : pairs) {
     if (from.empty()) continue;
-    for (size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size()))
-      text.replace(at, from.size(), to);
+    for (size_t at = text.find(from); at != std::string::npos;) {
+      const size_t end = at + from.size();
+      const bool whole = (at == 0 || !PathChar(text[at - 1]) || text[at - 1] == '.') &&
+                         (end == text.size() || !PathChar(text[end]) || text[end] == '.');
+      if (whole) {
+        text.replace(at, from.size(), to);
+        at = text.find(from, at + to.size());
+      } else {
+        at = text.find(from, at + 1);
+      }
+    }
   }
   return text;
 }
@@ -177,6 +194,8 @@ void SharedState::SubmitIngest(const std::string& path, const std::string& name,
                                std::function<void(HttpResponse)> done) {
   std::lock_guard lock(ingest_mu_);
   if (ingest_stop_) {
+    std::error_code ec;  // the writer thread would have removed it
+    std::filesystem::remove(path, ec);
     done(ErrorResponse(503, "the server is shutting down", "/api/v1/ingest"));
     return;
   }
@@ -208,7 +227,13 @@ void SharedState::IngestLoop() {
     if (!r) {
       // The log's own faults are the client's (422); a second writer is a conflict.
       Error e = r.error();
-      e.message = Redacted(e.message, {{job.path, job.name}, {options.store_dir, "the store"}});
+      std::error_code aec;
+      const std::string store_abs = std::filesystem::absolute(options.store_dir, aec).string();
+      e.message =
+          Redacted(e.message, {{job.path, job.name},
+                               {std::filesystem::absolute(job.path, aec).string(), job.name},
+                               {store_abs, "the store"},
+                               {options.store_dir, "the store"}});
       res = ErrorResponse(e, "/api/v1/ingest", ErrorSubject::kUploadedContent);
       metrics.IncIngest("error");
     } else {

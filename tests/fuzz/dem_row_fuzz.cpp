@@ -22,6 +22,7 @@ void Check(bool ok) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace strata;
   using namespace strata::mapping;
   const std::string row(reinterpret_cast<const char*>(data), size);
   if (size >= 8) {

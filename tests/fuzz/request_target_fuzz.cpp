@@ -14,6 +14,7 @@
 
 namespace {
 
+using namespace strata;
 using namespace strata::server;
 
 constexpr std::array<std::string_view, 3> kExtensions = {"png", "tif", "f32"};

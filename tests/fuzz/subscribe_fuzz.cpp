@@ -14,7 +14,7 @@
 
 namespace {
 
-using namespace strata::server;
+using namespace strata;
 
 constexpr std::array<std::string_view, 3> kLayers = {"dem", "mesh", "diff"};
 

@@ -21,6 +21,7 @@
 namespace {
 
 using strata::ErrorCode;
+using namespace strata;
 using namespace strata::server;
 
 void Check(bool ok) {

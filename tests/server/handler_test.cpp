@@ -126,6 +126,19 @@ TEST_F(HandlerTest, SiteAndTileJson) {
   EXPECT_EQ(Get("/tiles/dem.json?encoding=lerc").status, 400);
 }
 
+TEST_F(HandlerTest, TheHeadIsTheLatestVersionSigned) {
+  const HttpResponse r = Get("/api/v1/head");
+  ASSERT_EQ(r.status, 200) << *r.body;
+  EXPECT_EQ(HeaderOf(r, "Cache-Control"), "no-cache");
+  const json head = json::parse(*r.body);
+  EXPECT_EQ(head["format"], "strata-head/1");
+  EXPECT_EQ(head["version"], 2);
+  const json v2 = json::parse(*Get("/api/v1/versions/2").body);
+  EXPECT_EQ(head["hash"], v2["hash"]);
+  EXPECT_EQ(head["signature_ed25519"], v2["signature_ed25519"]);
+  EXPECT_EQ(head["site"], "handler-test");
+}
+
 TEST_F(HandlerTest, TileJsonUrlsNameOnlyAConfiguredHost) {
   // A Host the server was not given is not advertised (a cache in front of the server
   // would keep it for everyone): the bound address instead. Host compares in any case.

@@ -37,6 +37,22 @@ TEST_F(BadInput, PercentEncodedSlowRoutesRunOnThePool) {
   EXPECT_EQ(c.Get("/%68ealthz").result_int(), 200);
   EXPECT_EQ(Series(c.Get("/metrics").body(), "strata_slow_requests_total"),
             before + static_cast<int64_t>(slow.size()));
+  // On a server whose reads need a token, an anonymous slow request is refused on its
+  // connection's loop: it takes no slot of the pool.
+  ServerOptions o;
+  const auto tokens = MakeTokens("slow-routes.json", ReadAccess::kToken);
+  o.auth_file = (root_ / "slow-routes.json").string();
+  auto guarded = Start(o);
+  ASSERT_TRUE(guarded);
+  Client anon(guarded->port());
+  EXPECT_EQ(anon.Get("/api/v1/%76erify").result_int(), 401);
+  const std::string m = anon.Get("/metrics", {{"Authorization", "Bearer " + tokens.second}}).body();
+  EXPECT_EQ(Series(m, "strata_slow_requests_total"), 0) << m.substr(0, 200);
+  EXPECT_EQ(anon.Get("/api/v1/verify", {{"Authorization", "Bearer " + tokens.second}}).result_int(),
+            200);
+  EXPECT_EQ(c.Get("/%68ealthz").result_int(), 200);
+  EXPECT_EQ(Series(c.Get("/metrics").body(), "strata_slow_requests_total"),
+            before + static_cast<int64_t>(slow.size()));
 }
 
 TEST_F(BadInput, ErrorsNeverEchoALongMethodWhole) {
@@ -98,11 +114,14 @@ TEST_F(BadInput, TransferEncodingsOtherThanAFinalChunkedAreRefusedAndTheConnecti
     EXPECT_NE(ErrorOf(r)["message"].get<std::string>().find("malformed body"), std::string::npos);
     EXPECT_TRUE(closed);
   }
-  // chunked alone (any case) is read as it should be.
-  Client ok(server->port());
-  ok.WriteRaw("GET /healthz HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: Chunked\r\n\r\n0\r\n\r\n");
-  EXPECT_EQ(ok.Read().result_int(), 200);
-  EXPECT_EQ(ok.Get("/healthz").result_int(), 200);  // and the connection kept
+  // chunked alone (any case, empty list elements ignored) is read as it should be.
+  for (const char* te : {"Chunked", "chunked, ", ", chunked"}) {
+    Client ok(server->port());
+    ok.WriteRaw(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: ") + te +
+                "\r\n\r\n0\r\n\r\n");
+    EXPECT_EQ(ok.Read().result_int(), 200) << te;
+    EXPECT_EQ(ok.Get("/healthz").result_int(), 200) << te;  // and the connection kept
+  }
 }
 
 TEST_F(BadInput, AnHttp11RequestNeedsExactlyOneHost) {
@@ -278,6 +297,40 @@ TEST_F(BadInput, IngestAnswersNameTheUploadersLogNotTheServersPaths) {
   EXPECT_NE(ErrorOf(u)["message"].get<std::string>().find("ingest is unavailable"),
             std::string::npos);
   EXPECT_EQ(u.body().find(store), std::string::npos) << u.body();
+}
+
+TEST_F(BadInput, AnUploadOnASlowLinkIsCutOnlyWhenItStops) {
+  const auto tokens = MakeTokens("slow.json", ReadAccess::kOpen);
+  ServerOptions o;
+  o.auth_file = (root_ / "slow.json").string();
+  o.read_timeout = 1000ms;
+  auto server = Start(o);
+  ASSERT_TRUE(server);
+  // 300 kB over about 2.3 s, a piece every 150 ms: more than twice the read timeout in
+  // all, never that long without progress. (It was closed at the timeout, unanswered.)
+  constexpr int kPieces = 15, kPiece = 20'000;
+  Client c(server->port());
+  c.WriteRaw("POST /api/v1/ingest?name=slow.slog HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
+             tokens.first + "\r\nContent-Length: " + std::to_string(kPieces * kPiece) + "\r\n\r\n");
+  for (int i = 0; i < kPieces; ++i) {
+    std::this_thread::sleep_for(150ms);
+    c.WriteRaw(std::string(kPiece, 'x'));
+  }
+  beast::error_code ec;
+  const Response r = c.Read(&ec);
+  ASSERT_FALSE(ec) << "the upload was cut: " << ec.message();
+  EXPECT_EQ(r.result_int(), 422) << r.body();  // the whole body arrived: not a log
+  // One that stops: closed at the timeout, and nothing staged is left.
+  Client stalled(server->port());
+  stalled.WriteRaw("POST /api/v1/ingest HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
+                   tokens.first + "\r\nContent-Length: 100000\r\n\r\n" + std::string(5000, 'x'));
+  EXPECT_EQ(stalled.ReadEnd(), net::error::eof);
+  std::this_thread::sleep_for(100ms);
+  const fs::path incoming = fs::path(Store()) / "incoming";
+  size_t staged = 0;
+  if (fs::exists(incoming))
+    for ([[maybe_unused]] const auto& e : fs::directory_iterator(incoming)) ++staged;
+  EXPECT_EQ(staged, 0u);
 }
 
 }  // namespace

@@ -70,6 +70,18 @@ export interface VerifyReport {
   checks: string[];
 }
 
+/** GET /api/v1/head: the signed head of the store's history, the latest version's id and hash
+ * with the site's Ed25519 signature of that hash (made at commit), for auditors to keep and
+ * check later (`strata verify --head`). 404 while the store has no versions. */
+export interface Head {
+  format: string;
+  site: string;
+  version: number;
+  hash: string;
+  commit_time_s: number;
+  signature_ed25519: string;
+}
+
 export interface TileJson {
   tilejson: string;
   tiles: string[];
@@ -174,6 +186,8 @@ export async function getTile(path: string, signal?: AbortSignal): Promise<Array
   return buf.byteLength ? buf : null;
 }
 
+export const getHead = (signal?: AbortSignal) => getJson<Head>('api/v1/head', signal);
+
 export const api = {
   site: () => getJson<Site>('api/v1/site'),
   versionsPage: (after: number, limit = 500) =>
@@ -195,6 +209,7 @@ export const api = {
   diff: (from: number, to: number, signal?: AbortSignal) =>
     getJson<DiffStats>(`api/v1/diff?from=${from}&to=${to}`, signal),
   verify: () => getJson<VerifyReport>('api/v1/verify'),
+  head: getHead,
   demTileJson: (version?: number) =>
     getJson<TileJson>(`tiles/dem.json?encoding=terrarium${version ? `&v=${version}` : ''}`),
 };

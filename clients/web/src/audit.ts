@@ -1,13 +1,14 @@
 // Auditor view: every version with its provenance and verification status, the map at any
 // version, the difference of two versions as a colour overlay with cut/fill volumes in the
-// site's metric frame, and what to download.
+// site's metric frame, what to download, and (at the top) whether the server's history still
+// reaches the signed head this browser saw last (src/audit_head.ts).
 
-import { api, apiUrl, errorText, type DiffStats, type Site, type VerifyReport, type VersionDetail, type VersionSummary } from './api';
+import { api, errorText, type DiffStats, type Site, type VerifyReport, type VersionDetail, type VersionSummary } from './api';
+import { HeadBanner } from './audit_head';
+import { downloads, statsTable, verifyState } from './audit_parts';
 import type { Live } from './live';
 import { createSiteMap, setDiffOverlay, setMapVersion, type SiteMap } from './maps';
-import { el, errorBox, fmt1, fmt2, fmtCompact, fmtDuration, fmtInt, fmtTime, shortHash } from './ui';
-
-type VerifyState = { text: string; cls: string; title: string };
+import { el, errorBox, fmtCompact, fmtDuration, fmtInt, fmtTime, shortHash } from './ui';
 
 export class AuditView {
   private site: Site | null = null;
@@ -33,12 +34,14 @@ export class AuditView {
   private downloadsEl = el('div', { class: 'downloads' });
   private message = el('div', { class: 'view-message', hidden: true });
   private errorEl = el('div', {});
+  readonly head = new HeadBanner();
 
   constructor(private readonly root: HTMLElement, live: Live) {
     root.append(
       el(
         'div',
         { class: 'audit' },
+        this.head.el,
         el(
           'div',
           { class: 'audit-left' },
@@ -70,7 +73,12 @@ export class AuditView {
       this.versions = [];
       this.message.hidden = false;
       this.message.replaceChildren(
-        el('p', {}, 'No versions yet: this store is empty. Versions appear here as they are committed.'),
+        el(
+          'div',
+          {},
+          el('p', {}, 'No versions yet: this store is empty. Versions appear here as they are committed.'),
+          this.head.emptyWarning(site.name),
+        ),
       );
       this.root.querySelector('.audit')?.setAttribute('hidden', '');
       return;
@@ -127,7 +135,7 @@ export class AuditView {
     this.renderDiff();
     this.renderDownloads();
     void this.showDetail(this.viewVersion);
-    await this.runVerify();
+    await Promise.all([this.runVerify(), this.head.check(this.versions)]);
   }
 
   private async refreshList(): Promise<void> {
@@ -143,7 +151,7 @@ export class AuditView {
       if (this.site) this.site = { ...this.site, latest_version: this.versions[this.versions.length - 1]?.id ?? 0 };
       this.renderTable();
       this.renderDiff();
-      await this.runVerify();
+      await Promise.all([this.runVerify(), this.head.check(this.versions)]);
     } catch (e) {
       this.errorEl.replaceChildren(errorBox(errorText(e)));
     }
@@ -179,19 +187,6 @@ export class AuditView {
     );
   }
 
-  private verifyState(id: number): VerifyState {
-    const r = this.verify;
-    if (!r) return { text: '?', cls: 'muted', title: this.verifyError || 'not verified yet' };
-    if (!r.ok && r.first_bad != null) {
-      if (id < r.first_bad) return { text: '✔ verified', cls: 'ok', title: 'hash chain and signature check out' };
-      if (id === r.first_bad) return { text: '✘ bad', cls: 'bad', title: r.problem };
-      return { text: '✘ after bad', cls: 'bad', title: `follows version ${r.first_bad}, which does not verify` };
-    }
-    if (!r.ok) return { text: '✘', cls: 'bad', title: r.problem };
-    if (id > r.versions_checked) return { text: 'not checked yet', cls: 'muted', title: 'committed after the last verification' };
-    return { text: '✔ verified', cls: 'ok', title: 'hash chain and signature check out' };
-  }
-
   private renderTable(): void {
     const radio = (name: 'from' | 'to', id: number) => {
       const r = el('input', { type: 'radio', name: `diff-${name}`, value: String(id), 'aria-label': `${name} version ${id}`, checked: (name === 'from' ? this.from : this.to) === id }) as HTMLInputElement;
@@ -207,7 +202,7 @@ export class AuditView {
       .slice()
       .reverse()
       .map((v) => {
-        const vs = this.verifyState(v.id);
+        const vs = verifyState(this.verify, this.verifyError, v.id);
         const [day, clock] = fmtTime(v.commit_time_s).split(' ');
         const tr = el(
           'tr',
@@ -328,26 +323,8 @@ export class AuditView {
       el('h2', {}, 'Difference'),
       el('p', { class: 'muted small' }, 'Pick “from” and “to” in the table. Volumes are in the site’s metric frame over cells observed in both versions.'),
       el('div', { class: 'diff-actions' }, button, hide),
-      el('div', { class: 'diff-stats', id: 'diff-stats' }, this.diff && this.diff.from === this.from && this.diff.to === this.to ? this.statsTable(this.diff) : ''),
+      el('div', { class: 'diff-stats', id: 'diff-stats' }, this.diff && this.diff.from === this.from && this.diff.to === this.to ? statsTable(this.diff) : ''),
       legend,
-    );
-  }
-
-  private statsTable(d: DiffStats): HTMLElement {
-    const row = (k: string, key: keyof DiffStats, text: string) =>
-      el('tr', {}, el('th', {}, k), el('td', { 'data-stat': key, 'data-value': String(d[key]) }, text));
-    return el(
-      'table',
-      { class: 'kv' },
-      row('cut', 'cut_m3', `${fmt1(d.cut_m3)} m³`),
-      row('fill', 'fill_m3', `${fmt1(d.fill_m3)} m³`),
-      row('net (fill − cut)', 'net_m3', `${fmt1(d.net_m3)} ± ${fmt1(d.net_sigma_m3)} m³`),
-      row('observed area (both)', 'area_m2', `${fmt1(d.area_m2)} m² (${fmtInt(d.cells)} cells)`),
-      row('cut area', 'cut_area_m2', `${fmt1(d.cut_area_m2)} m²`),
-      row('fill area', 'fill_area_m2', `${fmt1(d.fill_area_m2)} m²`),
-      row('max lowering', 'max_lowering_m', `${fmt2(d.max_lowering_m)} m`),
-      row('max raising', 'max_raising_m', `${fmt2(d.max_raising_m)} m`),
-      el('tr', {}, el('th', {}, 'changed tiles'), el('td', {}, fmtInt(d.changed_tiles.length))),
     );
   }
 
@@ -379,7 +356,7 @@ export class AuditView {
       const d = await api.diff(from, to, abort.signal);
       if (abort.signal.aborted) return;
       this.diff = d;
-      stats.replaceChildren(this.statsTable(d));
+      stats.replaceChildren(statsTable(d));
     } catch (e) {
       if ((e as Error).name === 'AbortError') return;
       stats.replaceChildren(errorBox(errorText(e)));
@@ -387,27 +364,6 @@ export class AuditView {
   }
 
   private renderDownloads(): void {
-    const v = this.viewVersion;
-    const link = (href: string, text: string, file: string) => el('a', { href: apiUrl(href), download: file }, text);
-    const pem = this.site?.public_key_pem
-      ? el('a', { href: URL.createObjectURL(new Blob([this.site.public_key_pem], { type: 'application/x-pem-file' })), download: 'site-public-key.pem' }, 'site public key (PEM, Ed25519)')
-      : null;
-    const cmd = `strata export dem --store DIR --version ${v} --out site-v${v}.tif`;
-    const copy = el('button', { class: 'link', onclick: () => void navigator.clipboard?.writeText(cmd).catch(() => {}) }, 'copy');
-    this.downloadsEl.replaceChildren(
-      el('h2', {}, 'Downloads'),
-      el(
-        'ul',
-        {},
-        el('li', {}, link(`api/v1/versions/${v}`, `version ${v} provenance (JSON)`, `version-${v}.json`)),
-        el('li', {}, link(`api/v1/versions/${v}/changes`, `version ${v} changed tiles (JSON)`, `version-${v}-changes.json`)),
-        this.diffShown ? el('li', {}, link(`api/v1/diff?from=${this.from}&to=${this.to}`, `difference ${this.from} → ${this.to} (JSON)`, `diff-${this.from}-${this.to}.json`)) : null,
-        el('li', {}, link(`tiles/dem.json?encoding=terrarium&v=${v}`, `DEM TileJSON at version ${v}`, `dem-v${v}.json`)),
-        el('li', {}, link('api/v1/verify', 'verification report (JSON)', 'verify.json')),
-        pem ? el('li', {}, pem) : null,
-      ),
-      el('p', { class: 'small' }, 'Whole-site DEM as a Cloud Optimized GeoTIFF (site CRS ', this.site?.projected_crs ?? '', '), on the server:'),
-      el('div', { class: 'cmd' }, el('code', {}, cmd), copy),
-    );
+    this.downloadsEl.replaceChildren(...downloads(this.site, this.viewVersion, this.diffShown ? { from: this.from, to: this.to } : null));
   }
 }

@@ -287,6 +287,38 @@ try {
     return `${rows} versions, verify ok=${verify.ok}`;
   });
 
+  await check('audit head: kept in this browser; a rolled-back head warns until accepted', async () => {
+    await page.waitForFunction(() => window.strata.views.audit.head.status, null, { timeout: 10000, polling: 250 }).catch(() => {});
+    const line = (await page.locator('#head-watch').textContent()).trim();
+    assert(/^head: version \d+, hash [0-9a-f]{10}… \(kept in this browser\)$/.test(line), `head line: ${line}`);
+    const head = await api('api/v1/head');
+    const key = await page.evaluate((s) => `strata.head.${location.origin}.${s}`, head.site);
+    const keptNow = () => page.evaluate((k) => JSON.parse(localStorage.getItem(k) ?? 'null'), key);
+    const kept = await keptNow();
+    assert(kept && kept.site === head.site && kept.hash === (await api(`api/v1/versions/${kept.version}`)).hash, `kept ${JSON.stringify(kept)}`);
+    // The server's head as if its newest versions had been deleted: back at the first version.
+    const first = await api(`api/v1/versions/${versions[0].id}`);
+    const old = { format: 'strata-head/1', site: head.site, version: first.id, hash: first.hash, commit_time_s: first.commit_time_s, signature_ed25519: first.signature_ed25519 };
+    assert(old.version < kept.version, `kept version ${kept.version} is the first`);
+    await page.route('**/api/v1/head', (route) => route.fulfill({ status: 200, contentType: 'application/json', body: JSON.stringify(old) }));
+    try {
+      await page.evaluate(() => window.strata.views.audit.head.check([]));
+      const warning = await page.locator('#head-watch.warn').textContent({ timeout: 5000 });
+      assert(warning.includes(`The server's history went back: it reached version ${kept.version} (hash ${kept.hash.slice(0, 10)}…)`) && warning.includes(`now its latest is version ${old.version}.`), `warning: ${warning}`);
+      assert((await keptNow()).version === kept.version, 'the kept head was replaced on a rollback');
+      await page.screenshot({ path: join(artifacts, 'audit-head-rollback.png') });
+      await page.click('#head-accept');
+      assert((await keptNow()).version === old.version, 'accept this history did not keep the server head');
+    } finally {
+      await page.unroute('**/api/v1/head');
+    }
+    // The real head again: later versions on top of the accepted one.
+    await page.evaluate(() => window.strata.views.audit.head.check([]));
+    const status = await page.evaluate(() => window.strata.views.audit.head.status);
+    assert(status === 'advanced', `status after the real head: ${status}`);
+    return `${line}; simulated rollback to version ${old.version} warned`;
+  });
+
   await check('audit diff: overlay of two versions, cut volume equals /api/v1/diff', async () => {
     const from = versions[0].id, to = versions[versions.length - 1].id;
     await page.locator(`input[name="diff-from"][value="${from}"]`).check();

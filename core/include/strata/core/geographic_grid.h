@@ -9,6 +9,7 @@
 /// are geodetic degrees on WGS84; no projection is involved, so a tile's bounds are exact.
 #pragma once
 
+#include <compare>
 #include <cstdint>
 
 namespace strata {
