@@ -1,3 +1,8 @@
+// The pure handler: Answer (access, then the route's handler), the tile routes, the
+// static files, and the head of an HTTP answer (SerializeHead, ReasonPhrase, the one
+// Error-to-status mapping). Over 400 lines because ReasonPhrase's table must list, byte
+// for byte as Beast spells them, every status the server sends; the JSON routes are in
+// api_routes.cpp, the route table in route_table.cpp.
 #include "strata/server/handler.h"
 
 #include <zlib.h>

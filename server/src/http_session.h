@@ -2,6 +2,9 @@
 // only by http_server.cpp). Reads a header, resolves it against the route table once,
 // then reads its body (a string, or a file for an ingest) and answers, or hands the
 // stream to a WebSocket session (Beast's advanced_server_flex example, Boost 1.74).
+// Slightly over 400 lines: it is one class, a connection's whole life on its strand
+// (read, classify, the response cache, uploads, upgrades, the answer's write), whose
+// steps share its state; what needs none of it is in http_framing.h.
 #pragma once
 
 #include <algorithm>
