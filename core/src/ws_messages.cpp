@@ -136,8 +136,7 @@ Result<ClientMessage> ParseClientMessage(std::string_view text,
   return out;
 }
 
-std::string VersionMessage(int64_t id,
-                           const std::map<std::string, std::vector<TileId>>& changed,
+std::string VersionMessage(int64_t id, const std::map<std::string, std::vector<TileId>>& changed,
                            const Subscription* filter) {
   ordered_json layers = ordered_json::object();
   for (const auto& [layer, tiles] : changed) {

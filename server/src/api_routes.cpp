@@ -213,9 +213,11 @@ HttpResponse HeadRoute(const Call& c) {
   if (latest == 0) return ErrorResponse(404, "no versions yet: no head", route);
   auto v = c.ctx.service->Version(latest);
   if (!v) return ErrorResponse(v.error(), route);
-  HttpResponse r =
-      Json(json::parse(mapping::HeadJson(mapping::HeadOf(*v, c.ctx.service->site().name))), route);
+  HttpResponse r;  // HeadJson is the body as it is
+  r.route = route;
+  r.headers.emplace_back("Content-Type", "application/json");
   r.headers.emplace_back("Cache-Control", "no-cache");
+  r.body = Text(mapping::HeadJson(mapping::HeadOf(*v, c.ctx.service->site().name)));
   return r;
 }
 

@@ -357,6 +357,21 @@ std::optional<Principal> Authenticate(const HttpRequest& req, const HandlerConte
   return ctx.auth->Authorize(*token);
 }
 
+std::optional<HttpResponse> AccessRefusal(const Route& route, const HttpRequest& req,
+                                          const HandlerContext& ctx) {
+  if (route.access == Access::kOpen) return std::nullopt;
+  const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
+  if (route.access == Access::kRead && !reads_need_token) return std::nullopt;
+  const auto who = Authenticate(req, ctx);
+  if (route.access == Access::kRead && !who)
+    return ErrorResponse(401, "this server needs a token to read", "unauthorized");
+  if (route.access == Access::kIngest && !who)
+    return ErrorResponse(401, "this route needs a token with the ingest role", "unauthorized");
+  if (route.access == Access::kIngest && !Allows(who->role, Role::kIngest))
+    return ErrorResponse(403, "token '" + who->name + "' has no ingest role", "forbidden");
+  return std::nullopt;
+}
+
 HttpResponse Answer(const HttpRequest& req, const Resolution& res, HandlerContext& ctx) {
   using Kind = Resolution::Kind;
   HttpResponse r;
@@ -388,14 +403,8 @@ HttpResponse Answer(const HttpRequest& req, const Resolution& res, HandlerContex
       break;
     case Kind::kRoute: {
       const Route& route = *res.route;
-      const bool reads_need_token = ctx.auth && ctx.auth->read_access() == ReadAccess::kToken;
-      const auto who = route.access == Access::kOpen ? std::nullopt : Authenticate(req, ctx);
-      if (route.access == Access::kRead && reads_need_token && !who) {
-        r = ErrorResponse(401, "this server needs a token to read", "unauthorized");
-      } else if (route.access == Access::kIngest && !who) {
-        r = ErrorResponse(401, "this route needs a token with the ingest role", "unauthorized");
-      } else if (route.access == Access::kIngest && !Allows(who->role, Role::kIngest)) {
-        r = ErrorResponse(403, "token '" + who->name + "' has no ingest role", "forbidden");
+      if (auto refused = AccessRefusal(route, req, ctx)) {
+        r = std::move(*refused);
       } else if (!route.handle) {  // served by the HTTP session itself
         r = route.body == BodyKind::kWebSocket
                 ? ErrorResponse(426, std::string(route.name) + " is a WebSocket route",

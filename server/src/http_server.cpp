@@ -13,6 +13,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <csignal>
+#include <mutex>
 #include <thread>
 
 #include "http_session.h"
@@ -39,6 +40,8 @@ struct Server::Impl {
   std::unique_ptr<tcp::acceptor> acceptor;
   std::unique_ptr<net::steady_timer> poll_timer, accept_retry;
   std::vector<std::thread> threads;
+  std::mutex stopper_mu;
+  std::thread stopper;  ///< Stop()'s grace period; joined by Wait()
   std::atomic<bool> stopped{false};
   uint16_t port = 0;
   // The slow routes (Route::slow). Last, so that it is joined before anything else goes.
@@ -240,19 +243,30 @@ void Server::Stop() {
     impl->state->CloseAll();  // WebSockets get a close frame
   });
   // In-flight requests and ingests finish; after the grace period the rest is cut off.
-  std::thread([impl] {
+  // The stopper is joined by Wait, so once Wait returns no thread of the server holds
+  // it: its store is closed by whoever drops the Server (a test removing the store's
+  // directory met its WAL file being deleted by a detached stopper). `raw` is valid
+  // until then: the Server's destructor waits.
+  std::lock_guard lock(impl->stopper_mu);
+  impl->stopper = std::thread([raw = impl.get()] {
     // One grace period for everything: queued ingests and in-flight requests.
-    const auto deadline = std::chrono::steady_clock::now() + impl->state->options.shutdown_grace;
-    impl->state->DrainIngest(impl->state->options.shutdown_grace);
-    while (impl->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
+    const auto deadline = std::chrono::steady_clock::now() + raw->state->options.shutdown_grace;
+    raw->state->DrainIngest(raw->state->options.shutdown_grace);
+    while (raw->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    for (auto& loop : impl->loops) loop->ioc.stop();
-  }).detach();
+    for (auto& loop : raw->loops) loop->ioc.stop();
+  });
 }
 
 void Server::Wait() {
   for (auto& t : impl_->threads)
     if (t.joinable()) t.join();
+  std::thread stopper;
+  {
+    std::lock_guard lock(impl_->stopper_mu);
+    stopper = std::move(impl_->stopper);
+  }
+  if (stopper.joinable()) stopper.join();
 }
 
 Result<void> Server::Run(const ServerOptions& options,

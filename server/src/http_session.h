@@ -148,7 +148,8 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     const Route* route = resolution_.route;
     // A request the route's access refuses is answered here (401), never queued for the
     // pool: anonymous floods of a slow route on a token server take no slot.
-    if (!route || !route->slow || !state_->run_slow || !Allowed(*route))
+    if (!route || !route->slow || !state_->run_slow ||
+        AccessRefusal(*route, request_, state_->context))
       return Send(Answer(request_, resolution_, state_->context));
     // Seconds of work (reconstructing two versions for a diff, hashing every row): on
     // the pool, the answer posted back to this connection's strand. The connection reads
@@ -166,14 +167,6 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });
-  }
-
-  /// Whether the request's credentials meet its route's access (Answer checks it again).
-  bool Allowed(const Route& route) const {
-    if (route.access == Access::kOpen) return true;
-    if (route.access == Access::kRead && !state_->ReadsNeedToken()) return true;
-    const auto who = Authenticate(request_, state_->context);
-    return who && (route.access == Access::kRead || Allows(who->role, Role::kIngest));
   }
 
   /// A cached answer for a bodyless GET, written at once; false (and the key noted for
@@ -267,9 +260,9 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(
           503, "this server cannot stage uploads (" + fec.message() + "): ingest is unavailable",
           false);
-    const std::string path = (dir / ("post-" + std::to_string(upload) + "-" +
-                                     std::to_string(::getpid()) + ".slog"))
-                                 .string();
+    const std::string path =
+        (dir / ("post-" + std::to_string(upload) + "-" + std::to_string(::getpid()) + ".slog"))
+            .string();
     file_.emplace(std::move(*header_));
     file_->body_limit(state_->options.max_ingest_bytes);
     beast::error_code ec;

@@ -24,11 +24,9 @@ namespace strata::server {
 /// `log_name`: the log's name for its versions' provenance (`?name=`, UploadName).
 void StartWsIngest(boost::beast::tcp_stream&& stream,
                    boost::beast::http::request<boost::beast::http::empty_body> request,
-                   std::shared_ptr<SharedState> state, bool offered_protocol,
-                   std::string log_name);
+                   std::shared_ptr<SharedState> state, bool offered_protocol, std::string log_name);
 void StartWsIngest(boost::beast::ssl_stream<boost::beast::tcp_stream>&& stream,
                    boost::beast::http::request<boost::beast::http::empty_body> request,
-                   std::shared_ptr<SharedState> state, bool offered_protocol,
-                   std::string log_name);
+                   std::shared_ptr<SharedState> state, bool offered_protocol, std::string log_name);
 
 }  // namespace strata::server

@@ -27,8 +27,8 @@
 #include <utility>
 #include <vector>
 
-#include "strata/ingest/ingest_log.h"
 #include "strata/core/tiles.h"
+#include "strata/ingest/ingest_log.h"
 #include "strata/server/auth.h"
 #include "strata/server/http_server.h"
 #include "strata/sim/simulator.h"
@@ -112,7 +112,7 @@ inline TileId CentreTile(const json& tilejson) {
   const auto& b = tilejson.at("bounds");
   double x_m = 0, y_m = 0;
   LonLatToMercator((b[0].get<double>() + b[2].get<double>()) / 2,
-                            (b[1].get<double>() + b[3].get<double>()) / 2, x_m, y_m);
+                   (b[1].get<double>() + b[3].get<double>()) / 2, x_m, y_m);
   return TileAt(x_m, y_m, tilejson.at("maxzoom").get<int>());
 }
 

@@ -78,8 +78,7 @@ Result<ClientMessage> ParseClientMessage(std::string_view text,
 /// layers and tiles it Wants (a layer left with no tiles is omitted); without, all.
 /// The message is produced even when nothing is left, so every client learns every
 /// version id. Layers in map order; tiles in the given order.
-std::string VersionMessage(int64_t id,
-                           const std::map<std::string, std::vector<TileId>>& changed,
+std::string VersionMessage(int64_t id, const std::map<std::string, std::vector<TileId>>& changed,
                            const Subscription* filter);
 /// {"type":"resync","version":N}: the client missed messages and should re-fetch.
 std::string ResyncMessage(int64_t version);

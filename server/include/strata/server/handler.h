@@ -7,6 +7,7 @@
 
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -64,6 +65,12 @@ HttpResponse HandleRequest(const HttpRequest& request, HandlerContext& context);
 /// access check, then its handler; the errors of a target that matched no route.
 HttpResponse Answer(const HttpRequest& request, const Resolution& resolution,
                     HandlerContext& context);
+
+/// The answer refusing `request` on `route` for its credentials (401, 403), or nothing if
+/// they meet the route's access: the one access check, of Answer and of the HTTP session
+/// (which refuses before it queues a slow route for the pool).
+std::optional<HttpResponse> AccessRefusal(const Route& route, const HttpRequest& request,
+                                          const HandlerContext& context);
 
 /// The role a request's credentials carry (Authorization: Bearer), nullopt if none or
 /// invalid. Used for the routes the handler does not serve itself (POST ingest, WS).

@@ -15,9 +15,9 @@
 #include <string>
 #include <vector>
 
+#include "strata/core/tiles.h"
 #include "strata/mapping/dem_tile.h"
 #include "strata/mapping/store.h"
-#include "strata/core/tiles.h"
 #include "strata/mapping/verify.h"
 #include "strata/mapping/volumes.h"
 #include "strata/result.h"
