@@ -9,7 +9,7 @@
 
 #include "commands.h"
 #include "strata/ingest/log_reader.h"
-#include "strata/ingest/scan_prep.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/site_frame.h"
 
 namespace strata::apps {

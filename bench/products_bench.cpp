@@ -22,7 +22,7 @@
 #include <map>
 
 #include "strata/ingest/pose_trajectory.h"
-#include "strata/ingest/scan_prep.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/products.h"
 #include "strata/mapping/store.h"
 

@@ -28,8 +28,7 @@
 #include <openvdb/math/Ray.h>
 
 #include "strata/huge_pages.h"
-#include "strata/ingest/log_reader.h"
-#include "strata/ingest/scan_prep.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/sim/simulator.h"
 
@@ -155,17 +154,16 @@ int main(int argc, char** argv) {
     return 1;
   }
   auto traj = ingest::PoseTrajectory::ReadTum((dir / "truth/trajectory.tum").string());
-  auto reader = ingest::LogReader::Open((dir / "survey.slog").string());
-  if (!traj || !reader) return 1;
-  ingest::ScanPreparer prep((*reader)->header());
+  auto source = ingest::OpenRecordSource((dir / "survey.slog").string());
+  if (!traj || !source) return 1;
+  ingest::ScanPreparer prep((*source)->header());
   std::vector<ingest::PreparedScan> scans;
-  proto::LogRecord r;
   auto t0 = std::chrono::steady_clock::now();
-  while (*(*reader)->Next(r)) {
-    if (r.has_sound_speed_profile()) (void)prep.UseProfile(r.sound_speed_profile());
-    if (!r.has_multibeam()) continue;
-    if (const auto pose = traj->At(r.t())) scans.push_back(prep.Prepare(r, *pose));
-  }
+  const auto loop = ingest::ForEachScan(**source, prep, *traj, {}, [&](const ingest::ScanVisit& v) {
+    scans.push_back(prep.Prepare(v.record, v.pose));
+    return Result<void>{};
+  });
+  if (!loop) return 1;
   const double t_prep = Seconds(t0);
   uint64_t points = 0;
   for (const auto& s : scans) points += s.points_map.size();

@@ -8,10 +8,12 @@ add_library(strata_ingest STATIC
   src/evaluation.cpp
   src/ingest_log.cpp
   src/ingest_log_parts.cpp
+  src/ingest_pass.cpp
   src/localizer.cpp
   src/localizer_output.cpp
   src/pose_trajectory.cpp
   src/registration.cpp
+  src/scan_loop.cpp
   src/scan_prep.cpp
   src/map_registration.cpp
   src/slam.cpp

@@ -8,6 +8,8 @@
 #include <optional>
 #include <unordered_map>
 
+#include "strata/ingest/scan_loop.h"
+
 namespace strata::ingest {
 
 namespace {

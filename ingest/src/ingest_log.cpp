@@ -1,6 +1,8 @@
+/// @file ingest_log.cpp
+/// @brief `strata ingest` (ingest_log.h) as its stages: the log's identity, where it stands
+/// in the store, the pose source, registration, the map, the ingest pass (ingest_pass.h).
 #include "strata/ingest/ingest_log.h"
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -9,24 +11,18 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <unordered_set>
 
 #include "ingest_log_parts.h"
+#include "ingest_pass.h"
 #include "strata/ingest/localizer.h"
-#include "strata/ingest/log_reader.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/ingest/slam.h"
-#include "strata/mapping/products.h"
 #include "strata/mapping/store.h"
 
 namespace strata::ingest {
 namespace {
 
 namespace fs = std::filesystem;
-using detail::ForEachScanRecord;
-using detail::KeepFirstLines;
-using detail::RegisterLog;
-using detail::ScanKey;
-using detail::SettingsDiff;
 using nlohmann::json;
 
 mapping::SiteSettings SiteFromHeader(const proto::LogHeader& h) {
@@ -39,63 +35,6 @@ mapping::SiteSettings SiteFromHeader(const proto::LogHeader& h) {
   s.water_level_m = h.site().water_level_m();
   s.projected_crs = h.site().projected_crs();
   return s;
-}
-
-std::string CalibrationJson(const proto::LogHeader& h) {
-  json j = json::object();
-  for (const auto& e : h.extrinsics()) {
-    const auto& t = e.t_body_sensor_m();
-    const auto& q = e.q_body_sensor();
-    j[e.sensor()] = {{"t_body_sensor_m", {t.x(), t.y(), t.z()}},
-                     {"q_body_sensor_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
-  }
-  return j.dump();
-}
-
-std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
-                           bool has_pose_records, uint64_t scans_from, uint64_t scans_to) {
-  json j{{"log_complete", log_complete},
-         // The log's scan records this version accounts for, [from, to) in the log's
-         // order: where an interrupted ingest resumes.
-         {"log_scan_records", {{"from", scans_from}, {"to", scans_to}}},
-         {"tsdf",
-          {{"voxel_m", t.voxel_m},
-           {"truncation_m", t.truncation_m},
-           {"w_max", t.w_max},
-           {"carve_band_m", t.carve_band_m},
-           {"carve_erosion", t.carve_erosion}}},
-         {"sensor_model", o.beam_model ? "beam" : "ray"},
-         {"weight", o.weight},
-         {"batch_pings", o.batch_pings},
-         {"version_every_s", o.version_every_s},
-         {"poses", !o.poses_path.empty() ? fs::path(o.poses_path).filename().string()
-                   : has_pose_records    ? "log pose records"
-                                         : "strata localize (ESKF + RTS smoother)"},
-         {"scan_prep",
-          {{"min_range_m", o.prep.min_range_m},
-           {"max_range_m", o.prep.max_range_m},
-           {"max_abs_across_deg", o.prep.max_abs_across_deg},
-           {"min_quality", o.prep.min_quality}}}};
-  if (o.register_to_map)
-    j["registration"] = {{"window_pings", o.registration.window_pings},
-                         {"iterations", o.registration.iterations},
-                         {"min_weight", o.registration.min_weight},
-                         {"max_abs_sdf_m", o.registration.max_abs_sdf_m},
-                         {"huber_m", o.registration.huber_m},
-                         {"point_sigma_m", o.registration.point_sigma_m},
-                         {"min_points", o.registration.min_points},
-                         {"gate_chi2", o.registration.gate_chi2},
-                         {"q_pos_m", o.registration.q_pos_m},
-                         {"q_rot_rad", o.registration.q_rot_rad},
-                         {"default_sigma_pos_m", o.default_sigma_pos_m},
-                         {"default_sigma_rot_rad", o.default_sigma_rot_rad},
-                         {"smoothed", !o.register_causal}};
-  // Only when set, so that the parameters of a survey ingested without it stay as before.
-  if (!o.prep.boresight_rad.isZero())
-    j["scan_prep"]["boresight_deg"] = {o.prep.boresight_rad.x() * 180 / M_PI,
-                                       o.prep.boresight_rad.y() * 180 / M_PI,
-                                       o.prep.boresight_rad.z() * 180 / M_PI};
-  return j.dump();
 }
 
 /// Empty if the log's site is the store's (or the log names no origin), else why not.
@@ -116,56 +55,41 @@ std::string SiteMismatch(const proto::LogHeader& h, const mapping::SiteSettings&
   return buf;
 }
 
-double Now() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
-
-}  // namespace
-
-Result<IngestSummary> IngestLog(const IngestOptions& o,
-                                const std::function<void(double)>& progress) {
-  IngestSummary out;
-  std::error_code size_ec;  // a FIFO or a device has none: LogReader::Open refuses it
-  uint64_t file_bytes = fs::file_size(o.log_path, size_ec);
-  if (size_ec) file_bytes = 0;
-  // Pass 1: the log's SHA-256 (identity of the source) and its own pose records.
+/// The log read once through: its identity (SHA-256, the versions' provenance and the key
+/// of a resume), its header, and its own pose records (an empty trajectory if none).
+Result<PoseTrajectory> ReadLogIdentity(const IngestOptions& o, proto::LogHeader& header,
+                                       IngestSummary& out) {
+  auto source =
+      OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt, .compute_sha256 = true});
+  if (!source) return source.error();
+  header = (*source)->header();
   std::vector<double> pose_t;
   std::vector<Pose> poses;
-  proto::LogHeader header;
-  {
-    auto reader =
-        LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt, .compute_sha256 = true});
-    if (!reader) return reader.error();
-    header = (*reader)->header();
-    proto::LogRecord r;
-    while (true) {
-      auto next = (*reader)->Next(r);
-      if (!next) return next.error();
-      if (!*next) break;
-      if (r.has_pose() && (pose_t.empty() || r.t() > pose_t.back())) {
-        const auto& p = r.pose();
-        pose_t.push_back(r.t());
-        poses.push_back({{p.p_map_m().x(), p.p_map_m().y(), p.p_map_m().z()},
-                         Eigen::Quaterniond(p.q_map_body().w(), p.q_map_body().x(),
-                                            p.q_map_body().y(), p.q_map_body().z())
-                             .normalized()});
-      }
+  proto::LogRecord r;
+  while (true) {
+    auto next = (*source)->Next(r);
+    if (!next) return next.error();
+    if (!*next) break;
+    if (r.has_pose() && (pose_t.empty() || r.t() > pose_t.back())) {
+      const auto& p = r.pose();
+      pose_t.push_back(r.t());
+      poses.push_back({{p.p_map_m().x(), p.p_map_m().y(), p.p_map_m().z()},
+                       Eigen::Quaterniond(p.q_map_body().w(), p.q_map_body().x(),
+                                          p.q_map_body().y(), p.q_map_body().z())
+                           .normalized()});
     }
-    out.log_sha256 = (*reader)->sha256_hex();
-    out.truncated_bytes = (*reader)->truncated_bytes();
-    out.skipped = (*reader)->skipped();
   }
-  PoseTrajectory trajectory;
-  if (!o.poses_path.empty()) {
-    auto t = PoseTrajectory::ReadTum(o.poses_path);
-    if (!t) return t.error();
-    trajectory = std::move(*t);
-  } else if (!pose_t.empty()) {
-    trajectory = PoseTrajectory(std::move(pose_t), std::move(poses));
-  }
-  const bool localize = trajectory.size() == 0;  // after the already-ingested check
+  out.log_sha256 = (*source)->sha256_hex();
+  out.truncated_bytes = (*source)->truncated_bytes();
+  out.skipped = (*source)->skipped();
+  if (pose_t.empty()) return PoseTrajectory();
+  return PoseTrajectory(std::move(pose_t), std::move(poses));
+}
 
-  // The store, and the map as of its latest version.
+/// The store at o.store_dir (created from the log header's site if missing), refused if
+/// it is another site's.
+Result<std::unique_ptr<mapping::Store>> OpenStoreFor(const IngestOptions& o,
+                                                     const proto::LogHeader& header) {
   auto store = fs::exists(fs::path(o.store_dir) / "store.sqlite")
                    ? mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kWrite)
                    : mapping::CreateSqliteStore(o.store_dir, SiteFromHeader(header));
@@ -176,57 +100,198 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
                                                       "); nothing was written: a log goes into "
                                                       "the store of its own site");
   }
-  auto existing = (*store)->VersionsOfLog(out.log_sha256);
-  if (!existing) return existing.error();
-  // A log whose last version is marked complete is done; one that was interrupted
-  // (killed, disk full) resumes after the scan records its committed versions account
-  // for, which gives the same versions an uninterrupted run would have (batches restart
-  // at every version boundary). By record position, not data time: a ping logged out of
-  // order, behind a version boundary's time, belongs to the version it was read in.
-  // Versions written before the record range was kept resume after their data time.
-  uint64_t resume_records = 0;
-  double resume_after = -INFINITY;
-  uint64_t committed_scans = 0;  // of this log, in its versions
-  json resume_registration;      // the registration's state after the last committed version
-  for (const auto& v : *existing) {
-    committed_scans += v.pings;
+  return store;
+}
+
+/// Where a log stands in the store, from the versions it already has there. A log whose
+/// last version is marked complete is done; one that was interrupted (killed, disk full)
+/// resumes after the scan records its committed versions account for, which gives the
+/// same versions an uninterrupted run would have (batches restart at every version
+/// boundary). By record position, not data time: a ping logged out of order, behind a
+/// version boundary's time, belongs to the version it was read in. Versions written
+/// before the record range was kept resume after their data time.
+struct ResumePoint {
+  bool complete = false;
+  uint64_t records = 0;          ///< scan records in committed versions (by position)
+  double after_s = -INFINITY;    ///< or by data time (versions of older binaries)
+  uint64_t committed_scans = 0;  ///< of this log, in its versions
+  json registration;             ///< the registration's state after the last version
+  bool resuming() const { return records > 0 || std::isfinite(after_s); }
+};
+
+ResumePoint ResumePointOf(const std::vector<mapping::VersionRecord>& existing) {
+  ResumePoint at;
+  for (const auto& v : existing) {
+    at.committed_scans += v.pings;
     const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
     if (p.is_object() && p.value("log_complete", false)) {
-      out.already_ingested = true;
-      for (const auto& w : *existing) out.versions.push_back(w.id);
-      return out;
+      at.complete = true;
+      return at;
     }
     if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object()) {
       const uint64_t to = p["log_scan_records"].value("to", uint64_t{0});
-      if (to >= resume_records && p.contains("registration_state"))
-        resume_registration = p["registration_state"];
-      resume_records = std::max(resume_records, to);
+      if (to >= at.records && p.contains("registration_state"))
+        at.registration = p["registration_state"];
+      at.records = std::max(at.records, to);
     } else
-      resume_after = std::max(resume_after, v.data_t1_s);
+      at.after_s = std::max(at.after_s, v.data_t1_s);
   }
-  // A resume is made with the settings of the interrupted run: others would make the
-  // log's later versions another way than its first ones (nothing is written).
-  if (!existing->empty()) {
-    json before = json::parse(existing->back().parameters, nullptr, false);
-    // Registration written before smoothing existed was causal.
-    if (before.is_object() && before.contains("registration") &&
-        before["registration"].is_object() && !before["registration"].contains("smoothed"))
-      before["registration"]["smoothed"] = false;
-    if (before.is_object()) {
-      const json now = json::parse(
-          ParametersJson(o, (*store)->site().tsdf, false, !localize && o.poses_path.empty(), 0, 0));
-      if (const std::string diff = SettingsDiff(before, now); !diff.empty())
-        return MakeError(ErrorCode::kInvalidArgument,
-                         "log " + o.log_path + " was interrupted after version " +
-                             std::to_string(existing->back().id) + " of store " + o.store_dir +
-                             ", made with other settings than now (" + diff +
-                             "); resume it with the options it was started with (nothing was "
-                             "written)");
+  return at;
+}
+
+/// A resume is made with the settings of the interrupted run: others would make the
+/// log's later versions another way than its first ones (nothing is written).
+Result<void> CheckResumeSettings(const IngestOptions& o,
+                                 const std::vector<mapping::VersionRecord>& existing,
+                                 const mapping::Store& store, bool poses_from_log) {
+  if (existing.empty()) return {};
+  json before = json::parse(existing.back().parameters, nullptr, false);
+  // Registration written before smoothing existed was causal.
+  if (before.is_object() && before.contains("registration") && before["registration"].is_object() &&
+      !before["registration"].contains("smoothed"))
+    before["registration"]["smoothed"] = false;
+  if (!before.is_object()) return {};
+  const json now =
+      json::parse(detail::ParametersJson(o, store.site().tsdf, false, poses_from_log, 0, 0));
+  if (const std::string diff = detail::SettingsDiff(before, now); !diff.empty())
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "log " + o.log_path + " was interrupted after version " +
+                         std::to_string(existing.back().id) + " of store " + o.store_dir +
+                         ", made with other settings than now (" + diff +
+                         "); resume it with the options it was started with (nothing was "
+                         "written)");
+  return {};
+}
+
+/// The prior of scan-to-map registration, per time: the localization's covariance, else
+/// the sidecar beside --poses (TRAJ.cov.jsonl), else `fallback`.
+Result<PoseCovAt> RegistrationPrior(const IngestOptions& o,
+                                    const std::shared_ptr<LocalizationResult>& localization,
+                                    const Eigen::Matrix<double, 6, 6>& fallback) {
+  if (localization) {
+    return PoseCovAt([localization, fallback](double t) {
+      PoseWithCov pc;
+      return localization->At(t, pc) ? pc.cov : fallback;
+    });
+  }
+  if (!o.poses_path.empty()) {
+    std::string base = o.poses_path;
+    if (base.size() > 4 && base.substr(base.size() - 4) == ".tum") base.resize(base.size() - 4);
+    if (fs::exists(base + ".cov.jsonl")) {
+      auto sigmas = ReadCovSigmas(base + ".cov.jsonl");
+      if (!sigmas) return sigmas.error();
+      auto table = std::make_shared<std::vector<PoseSigma>>(std::move(*sigmas));
+      return PoseCovAt([table, fallback](double t) {
+        if (table->empty()) return fallback;
+        const PoseSigma s = SigmaAt(*table, t, PoseSigma{});
+        Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
+        c.diagonal() << s.pos_m.cwiseAbs2(), s.rot_rad.cwiseAbs2();
+        return c;
+      });
     }
   }
+  return PoseCovAt([fallback](double) { return fallback; });
+}
+
+/// Scan-to-map registration set up: the registrar with its prior (resumed from the state
+/// an interrupted causal run committed, so that the versions are those an uninterrupted
+/// run gives), and the file of the corrected poses (cut back to the committed scans'
+/// when resuming).
+Result<void> SetUpRegistration(const IngestOptions& o,
+                               const std::shared_ptr<LocalizationResult>& localization,
+                               const ResumePoint& resume, std::optional<MapRegistrar>& registrar,
+                               std::ofstream& poses_out) {
+  Eigen::Matrix<double, 6, 6> fallback = Eigen::Matrix<double, 6, 6>::Zero();
+  fallback.diagonal() << Eigen::Vector3d::Constant(o.default_sigma_pos_m * o.default_sigma_pos_m),
+      Eigen::Vector3d::Constant(o.default_sigma_rot_rad * o.default_sigma_rot_rad);
+  auto prior = RegistrationPrior(o, localization, fallback);
+  if (!prior) return prior.error();
+  registrar.emplace(o.registration, std::move(*prior), fallback);
+  const json& state = resume.registration;
+  if (o.register_causal && state.is_object()) {
+    const auto c = state.value("c", std::vector<double>{});
+    const auto P = state.value("P", std::vector<double>{});
+    if (c.size() == 6 && P.size() == 36) {
+      registrar->Restore(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(c.data()),
+                         Eigen::Map<const Eigen::Matrix<double, 6, 6>>(P.data()),
+                         state.value("t_last", 0.0));
+    }
+  }
+  if (o.registered_poses_path.empty()) return {};
+  if (resume.resuming()) {
+    if (auto k = detail::KeepFirstLines(o.registered_poses_path, resume.committed_scans); !k)
+      return k.error();
+  }
+  poses_out.open(o.registered_poses_path, resume.resuming() ? std::ios::app : std::ios::trunc);
+  if (!poses_out) return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
+  return {};
+}
+
+/// A smoothed registration's first pass, on the map as it was before this log (also when
+/// resuming, so that a resumed ingest gets the corrections of an uninterrupted one), in a
+/// scratch map that is gone when it returns (one map at a time in memory).
+Result<CorrectionTrack> SmoothedCorrections(const IngestOptions& o, const proto::LogHeader& header,
+                                            const PoseTrajectory& trajectory,
+                                            const mapping::Store& store,
+                                            const std::vector<mapping::VersionRecord>& existing,
+                                            const std::vector<mapping::VersionRecord>& all,
+                                            MapRegistrar& registrar,
+                                            const std::function<void(double)>& progress) {
+  const int64_t base = !existing.empty() ? existing.front().parent
+                       : all.empty()     ? 0
+                                         : all.back().id;
+  mapping::TsdfVolume scratch(store.site().tsdf);
+  if (base > 0) {
+    if (auto r = store.Reconstruct(base, scratch); !r) return r.error();
+  }
+  return detail::RegisterLog(o, header, trajectory, scratch, registrar, progress);
+}
+
+/// `progress` for a pass that is the share [p0, p0 + 0.5) of the work when there are two
+/// passes, the whole of it when there is one.
+std::function<void(double)> PassProgress(const std::function<void(double)>& progress,
+                                         bool two_passes, double p0) {
+  if (!progress) return nullptr;
+  if (!two_passes) return progress;
+  return [&progress, p0](double f) { progress(p0 + 0.5 * f); };
+}
+
+}  // namespace
+
+Result<IngestSummary> IngestLog(const IngestOptions& o,
+                                const std::function<void(double)>& progress) {
+  IngestSummary out;
+  // 1. The log's identity and its own pose records.
+  proto::LogHeader header;
+  auto own_poses = ReadLogIdentity(o, header, out);
+  if (!own_poses) return own_poses.error();
+  // 2. The pose source as far as it is known before the store is: the trajectory given,
+  //    else the log's own pose records, else (step 4) the localizer's.
+  PoseTrajectory trajectory;
+  if (!o.poses_path.empty()) {
+    auto t = PoseTrajectory::ReadTum(o.poses_path);
+    if (!t) return t.error();
+    trajectory = std::move(*t);
+  } else {
+    trajectory = std::move(*own_poses);
+  }
+  const bool localize = trajectory.size() == 0;
+  const bool poses_from_log = !localize && o.poses_path.empty();
+  // 3. The store of the log's site, and where the log stands in it.
+  auto store = OpenStoreFor(o, header);
+  if (!store) return store.error();
+  auto existing = (*store)->VersionsOfLog(out.log_sha256);
+  if (!existing) return existing.error();
+  const ResumePoint resume = ResumePointOf(*existing);
+  if (resume.complete) {
+    out.already_ingested = true;
+    for (const auto& w : *existing) out.versions.push_back(w.id);
+    return out;
+  }
+  if (auto c = CheckResumeSettings(o, *existing, **store, poses_from_log); !c) return c.error();
+  // 4. No poses given and none in the log: fuse its navigation records (localizer.h).
   std::shared_ptr<LocalizationResult> localization;
   if (localize) {
-    // No poses given and none in the log: fuse its navigation records (localizer.h).
     LocalizerOptions lo;
     lo.skip_corrupt = o.skip_corrupt;
     auto loc = LocalizeLog(o.log_path, lo);
@@ -238,223 +303,58 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     localization = std::make_shared<LocalizationResult>(std::move(*loc));
     out.localized = true;
   }
-  // Scan-to-map registration: the localization's covariance as the prior.
+  // 5. Scan-to-map registration: the localization's covariance as the prior.
   std::optional<MapRegistrar> registrar;
   std::ofstream registered_out;
   if (o.register_to_map) {
-    Eigen::Matrix<double, 6, 6> fallback = Eigen::Matrix<double, 6, 6>::Zero();
-    fallback.diagonal() << Eigen::Vector3d::Constant(o.default_sigma_pos_m * o.default_sigma_pos_m),
-        Eigen::Vector3d::Constant(o.default_sigma_rot_rad * o.default_sigma_rot_rad);
-    PoseCovAt cov_at = [fallback](double) { return fallback; };
-    if (localization) {
-      cov_at = [localization, fallback](double t) {
-        PoseWithCov pc;
-        return localization->At(t, pc) ? pc.cov : fallback;
-      };
-    } else if (!o.poses_path.empty()) {
-      std::string base = o.poses_path;
-      if (base.size() > 4 && base.substr(base.size() - 4) == ".tum") base.resize(base.size() - 4);
-      if (fs::exists(base + ".cov.jsonl")) {
-        auto sigmas = ReadCovSigmas(base + ".cov.jsonl");
-        if (!sigmas) return sigmas.error();
-        auto table = std::make_shared<std::vector<PoseSigma>>(std::move(*sigmas));
-        cov_at = [table, fallback](double t) {
-          if (table->empty()) return fallback;
-          const PoseSigma s = SigmaAt(*table, t, PoseSigma{});
-          Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
-          c.diagonal() << s.pos_m.cwiseAbs2(), s.rot_rad.cwiseAbs2();
-          return c;
-        };
-      }
-    }
-    registrar.emplace(o.registration, cov_at, fallback);
-    // Resuming: from the state the interrupted run had committed, so that the versions
-    // are those an uninterrupted run gives.
-    if (o.register_causal && resume_registration.is_object()) {
-      const auto c = resume_registration.value("c", std::vector<double>{});
-      const auto P = resume_registration.value("P", std::vector<double>{});
-      if (c.size() == 6 && P.size() == 36) {
-        registrar->Restore(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(c.data()),
-                           Eigen::Map<const Eigen::Matrix<double, 6, 6>>(P.data()),
-                           resume_registration.value("t_last", 0.0));
-      }
-    }
-    if (!o.registered_poses_path.empty()) {
-      const bool resuming = resume_records > 0 || std::isfinite(resume_after);
-      if (resuming) {
-        if (auto k = KeepFirstLines(o.registered_poses_path, committed_scans); !k) return k.error();
-      }
-      registered_out.open(o.registered_poses_path, resuming ? std::ios::app : std::ios::trunc);
-      if (!registered_out)
-        return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
-    }
+    if (auto r = SetUpRegistration(o, localization, resume, registrar, registered_out); !r)
+      return r.error();
   }
+  // 6. The map: a smoothed registration's first pass first, then the latest version.
   auto all = (*store)->Versions();
   if (!all) return all.error();
-  mapping::TsdfVolume volume((*store)->site().tsdf);
-  const auto& site = (*store)->site();
-  const mapping::SiteFrame frame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m});
-  // Smoothed registration: the first pass, on the map as it was before this log (also when
-  // resuming, so that a resumed ingest gets the corrections of an uninterrupted one).
   const bool smoothed = registrar && !o.register_causal;
   CorrectionTrack track;
-  const auto pass_progress = [&](double p0) -> std::function<void(double)> {
-    if (!progress) return nullptr;
-    if (!smoothed) return progress;
-    return [&progress, p0](double f) { progress(p0 + 0.5 * f); };
-  };
   if (smoothed) {
-    const int64_t base = !existing->empty() ? existing->front().parent
-                         : all->empty()     ? 0
-                                            : all->back().id;
-    mapping::TsdfVolume scratch(site.tsdf);
-    if (base > 0) {
-      if (auto r = (*store)->Reconstruct(base, scratch); !r) return r.error();
-    }
-    auto t = RegisterLog(o, header, trajectory, scratch, *registrar, pass_progress(0));
+    auto t = SmoothedCorrections(o, header, trajectory, **store, *existing, *all, *registrar,
+                                 PassProgress(progress, smoothed, 0));
     if (!t) return t.error();
     track = std::move(*t);
     out.registration = registrar->stats();
     registrar.reset();
   }
-  // After the first pass, whose scratch map is gone by now (one map at a time in memory).
+  mapping::TsdfVolume volume((*store)->site().tsdf);
   if (!all->empty()) {
     if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
   }
-  const auto ingest_progress = pass_progress(0.5);
-  // One whole line per scan (a resume counts the lines).
-  const auto write_pose = [&](double t, const Pose& p) {
-    registered_out << TumLine(t, p.p_map, p.q_map_body);
-  };
-
-  // The ingest pass: prepare, integrate, commit.
-  ScanPreparer prep(header, o.prep);
-  std::vector<PreparedScan> batch;
-  double v_t0 = NAN, v_tmin = NAN, v_tmax = NAN;
-  uint64_t v_scans = 0;
-  uint64_t scan_records = 0;  // scan records read so far (duplicates included)
-  uint64_t v_records_from = resume_records;
-  ScanPrepStats v_prep_start;
-  // With registration, scans wait in a window that is aligned to the map before it joins
-  // the batch.
-  std::vector<PreparedScan> window;
-  std::vector<Pose> window_poses;
-  auto flush_window = [&] {
-    if (window.empty()) return;
-    // To the map as it is: the store's and this log's scans integrated so far. Aligning
-    // to the store's map alone was measured worse on hrov (its pit floor is flat at the
-    // resolution of the surface survey; see BENCHMARKS.md).
-    registrar->Register(volume, window, window_poses);
-    for (size_t i = 0; i < window.size(); ++i) {
-      if (registered_out.is_open()) write_pose(window[i].t_s, window_poses[i]);
-      batch.push_back(std::move(window[i]));
-    }
-    window.clear();
-    window_poses.clear();
-  };
-  auto integrate = [&] {
-    if (registrar) flush_window();
-    std::vector<mapping::ScanView> views;
-    for (const auto& s : batch) {
-      mapping::ScanView v{s.origin_map, &s.points_map, o.weight};
-      if (o.beam_model) v.beam_width_rad = s.beam_width_rad;
-      views.push_back(v);
-    }
-    const auto st = volume.IntegrateRays(views);
-    out.tsdf.rays += st.rays;
-    out.tsdf.surface_updates += st.surface_updates;
-    out.tsdf.carved += st.carved;
-    out.tsdf.removed += st.removed;
-    batch.clear();
-  };
-  // Commits the scans of the records before `records_to` (those not yet committed).
-  auto commit = [&](bool last, uint64_t records_to) -> Result<void> {
-    integrate();
-    if (v_scans == 0) return {};
-    mapping::VersionRecord v;
-    v.data_t0_s = v_tmin;
-    v.data_t1_s = v_tmax;
-    v.vehicle = header.vehicle_id();
-    v.log_name = o.log_name.empty() ? fs::path(o.log_path).filename().string() : o.log_name;
-    v.log_sha256 = out.log_sha256;
-    v.software = "strata 0.1.0";
-    v.parameters = ParametersJson(o, volume.config(), last, !localize && o.poses_path.empty(),
-                                  v_records_from, records_to);
-    if (registrar) {
-      // Its state after this version: where a resumed ingest continues from.
-      json j = json::parse(v.parameters);
-      const auto& c = registrar->correction();
-      const auto& P = registrar->covariance();
-      j["registration_state"] = {{"c", std::vector<double>(c.data(), c.data() + 6)},
-                                 {"P", std::vector<double>(P.data(), P.data() + 36)},
-                                 {"t_last", registrar->last_time()}};
-      v.parameters = j.dump();
-    }
-    v.calibration = CalibrationJson(header);
-    v.pings = v_scans;
-    v.points = prep.stats().kept - v_prep_start.kept;
-    v.rejected = (prep.stats().beams - v_prep_start.beams) - v.points;
-    // The version's product tiles commit with it (products.h).
-    const mapping::ChangeSet changes = volume.TakeChanges();
-    auto rows = mapping::UpdateProducts(volume, changes, frame, **store);
-    if (!rows) return rows.error();
-    // The version's poses reach the file before the version commits (a resume keeps them).
-    if (registered_out.is_open() && !registered_out.flush())
-      return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
-    v.commit_time_s = Now();  // after the products: the time the version becomes visible
-    auto c = (*store)->Commit(v, volume, changes, std::move(*rows));
-    if (!c) return c.error();
-    out.versions.push_back(c->id);
-    v_scans = 0;
-    v_records_from = records_to;
-    v_t0 = v_tmin = v_tmax = NAN;
-    v_prep_start = prep.stats();
-    return {};
-  };
-  auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
-  if (!reader) return reader.error();
-  std::unordered_set<uint64_t> seen_scans;
-  const auto on_scan = [&](const proto::LogRecord& r) -> Result<void> {
-    const uint64_t record = scan_records++;
-    if (!seen_scans.insert(ScanKey(r)).second) {
-      ++out.duplicates;  // logged twice: integrated once
-      return {};
-    }
-    if (record < resume_records || r.t() <= resume_after) return {};  // in a committed version
-    const auto pose = trajectory.At(r.t());
-    if (!pose) {
-      prep.CountNoPose(r);
-      return {};
-    }
-    // A boundary is cut by a scan that is integrated, so that the log's last version is
-    // the one marked complete even when the scans after it have no pose.
-    if (o.version_every_s > 0 && v_scans > 0 && r.t() - v_t0 >= o.version_every_s) {
-      if (auto c = commit(false, record); !c) return c.error();  // this record opens the next
-    }
-    if (registrar) {
-      const Pose corrected = registrar->Corrected(*pose);
-      window.push_back(prep.Prepare(r, corrected));
-      window_poses.push_back(corrected);
-      if (window.size() >= o.registration.window_pings) flush_window();
-    } else if (smoothed) {
-      const Pose corrected = track.Corrected(*pose, r.t());
-      batch.push_back(prep.Prepare(r, corrected));
-      if (registered_out.is_open()) write_pose(r.t(), corrected);
-    } else {
-      batch.push_back(prep.Prepare(r, *pose));
-    }
-    ++out.scans;
-    ++v_scans;
-    if (std::isnan(v_t0)) v_t0 = v_tmin = v_tmax = r.t();  // v_t0 opens the version
-    v_tmin = std::min(v_tmin, r.t());  // a ping logged late stays inside the data time
-    v_tmax = std::max(v_tmax, r.t());
-    if (batch.size() >= o.batch_pings) integrate();
-    return {};
-  };
-  const auto read = ForEachScanRecord(**reader, prep, ingest_progress, file_bytes, on_scan);
-  if (!read) return read.error();
-  if (auto c = commit(true, scan_records); !c) return c.error();
-  out.resumed = resume_records > 0 || std::isfinite(resume_after);
+  // 7. The ingest pass: each scan at its pose, prepared, registered, integrated; versions
+  //    committed with their products.
+  const auto& site = (*store)->site();
+  detail::IngestPass pass(
+      {.options = o,
+       .header = header,
+       .store = **store,
+       .volume = volume,
+       .frame = mapping::SiteFrame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m}),
+       .poses_from_log = poses_from_log,
+       .records_from = resume.records,
+       .causal = registrar ? &*registrar : nullptr,
+       .smoothed = smoothed ? &track : nullptr,
+       .registered_poses = registered_out.is_open() ? &registered_out : nullptr},
+      out);
+  auto source = OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!source) return source.error();
+  const auto loop = ForEachScan(**source, pass.preparer(), trajectory,
+                                {.skip_records = resume.records,
+                                 .skip_until_s = resume.after_s,
+                                 .progress = PassProgress(progress, smoothed, 0.5),
+                                 .total_bytes = FileBytes(o.log_path)},
+                                [&pass](const ScanVisit& scan) { return pass.Add(scan); });
+  if (!loop) return loop.error();
+  out.duplicates = loop->duplicates;
+  if (auto c = pass.Finish(loop->scan_records); !c) return c.error();
+  // 8. The summary.
+  out.resumed = resume.resuming();
   if (out.versions.empty() && !existing->empty()) {
     // Resumed, and nothing after the committed versions was integrated (the scans left
     // had no pose; an earlier binary then cut a boundary without marking the log
@@ -462,7 +362,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     out.already_ingested = true;
     for (const auto& w : *existing) out.versions.push_back(w.id);
   }
-  out.prep = prep.stats();
+  out.prep = pass.preparer().stats();
   if (registrar) out.registration = registrar->stats();
   if (registered_out.is_open()) {
     registered_out.close();

@@ -6,20 +6,15 @@
 #include <fstream>
 #include <map>
 #include <set>
-#include <unordered_set>
 #include <vector>
 
-#include "strata/ingest/log_reader.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/ingest/scan_prep.h"
 
 namespace strata::ingest::detail {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-uint64_t ScanKey(const proto::LogRecord& r) {
-  return std::hash<std::string>{}(r.SerializeAsString());
-}
 
 /// The settings in which two versions' parameters (ParametersJson) differ, as "name:
 /// before -> now" (at most four), leaving out what is meant to change from version to
@@ -80,26 +75,6 @@ Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
   return {};
 }
 
-Result<void> ForEachScanRecord(
-    LogReader& reader, ScanPreparer& prep, const std::function<void(double)>& progress,
-    uint64_t file_bytes, const std::function<Result<void>(const proto::LogRecord&)>& on_scan) {
-  proto::LogRecord r;
-  uint64_t n = 0;
-  while (true) {
-    auto next = reader.Next(r);
-    if (!next) return next.error();
-    if (!*next) return {};
-    if (progress && (++n & 4095) == 0 && file_bytes)
-      progress(double(reader.offset()) / double(file_bytes));
-    if (r.has_sound_speed_profile()) {
-      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
-      continue;
-    }
-    if (!r.has_multibeam() && !r.has_range_scan()) continue;
-    if (auto s = on_scan(r); !s) return s.error();
-  }
-}
-
 /// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
 /// scans, selected as the ingest pass selects them, aligned window by window by
 /// `registrar` to `map` and integrated into it (ray model) after; then the windows'
@@ -109,11 +84,8 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
                                     MapRegistrar& registrar,
                                     const std::function<void(double)>& progress) {
   ScanPreparer prep(header, o.prep);
-  auto reader = LogReader::Open(o.log_path, {.skip_corrupt = o.skip_corrupt});
-  if (!reader) return reader.error();
-  std::error_code size_ec;
-  uint64_t file_bytes = fs::file_size(o.log_path, size_ec);
-  if (size_ec) file_bytes = 0;
+  auto source = OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!source) return source.error();
   // Aligned windows join the map in batches of batch_pings, as in a causal ingest; unlike
   // it, with the ray model always (the map is only aligned to), and with no batch cut at
   // version boundaries.
@@ -134,18 +106,16 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
     poses.clear();
     if (batch.size() >= o.batch_pings) integrate();
   };
-  std::unordered_set<uint64_t> seen_scans;
-  const auto on_scan = [&](const proto::LogRecord& r) -> Result<void> {
-    if (!seen_scans.insert(ScanKey(r)).second) return {};
-    const auto pose = trajectory.At(r.t());
-    if (!pose) return {};
-    const Pose corrected = registrar.Corrected(*pose);
-    window.push_back(prep.Prepare(r, corrected));
+  const auto on_scan = [&](const ScanVisit& scan) -> Result<void> {
+    const Pose corrected = registrar.Corrected(scan.pose);
+    window.push_back(prep.Prepare(scan.record, corrected));
     poses.push_back(corrected);
     if (window.size() >= o.registration.window_pings) flush();
     return {};
   };
-  const auto read = ForEachScanRecord(**reader, prep, progress, file_bytes, on_scan);
+  const auto read =
+      ForEachScan(**source, prep, trajectory,
+                  {.progress = progress, .total_bytes = FileBytes(o.log_path)}, on_scan);
   if (!read) return read.error();
   flush();
   const auto& windows = registrar.windows();

@@ -1,7 +1,6 @@
 /// @file ingest_log_parts.h
-/// @brief Internal to ingest_log.cpp: the parts of IngestLog that stand alone (a scan's
-/// identity, the record loop, the resume checks, the first pass of a smoothed
-/// registration).
+/// @brief Internal to ingest_log.cpp: the parts of IngestLog that stand alone (the resume
+/// checks, the first pass of a smoothed registration).
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -11,26 +10,12 @@
 #include <string>
 
 #include "strata/ingest/ingest_log.h"
-#include "strata/ingest/log_reader.h"
 #include "strata/ingest/map_registration.h"
 #include "strata/ingest/pose_trajectory.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 
 namespace strata::ingest::detail {
-
-/// A scan record's identity for duplicate detection: a hash of all of it (a record with the
-/// timestamp of another but other contents is no duplicate).
-uint64_t ScanKey(const proto::LogRecord& r);
-
-/// Reads `reader` to the end of its log: each sound speed profile goes to `prep` (a bad one
-/// keeps the previous), each scan record (multibeam ping or range scan) to on_scan, in log
-/// order, and the other records are passed over. `progress`, if set, is given the share of
-/// the log's `file_bytes` read every 4096 records. Stops at the first error of the reader
-/// or of on_scan.
-Result<void> ForEachScanRecord(LogReader& reader, ScanPreparer& prep,
-                               const std::function<void(double)>& progress, uint64_t file_bytes,
-                               const std::function<Result<void>(const proto::LogRecord&)>& on_scan);
 
 /// The settings in which two versions' parameters (ParametersJson) differ, as "name:
 /// before -> now" (at most four), leaving out what is meant to change from version to

@@ -3,10 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <optional>
-#include <unordered_set>
 
 #include "rotation.h"
-#include "strata/ingest/log_reader.h"
 
 namespace strata::ingest {
 
@@ -210,40 +208,6 @@ void ScanPreparer::PrepareMultibeam(const proto::MultibeamPing& ping, const Eige
     out.range_m.push_back(static_cast<float>(r));
     ++stats_.kept;
   }
-}
-
-Result<LogScansSummary> PrepareLogScans(const std::string& log_path, const PoseTrajectory& poses,
-                                        const std::function<void(const PreparedScan&)>& on_scan,
-                                        const ScanPrepConfig& config, bool skip_corrupt) {
-  auto reader = LogReader::Open(log_path, {.skip_corrupt = skip_corrupt});
-  if (!reader) return reader.error();
-  ScanPreparer prep((*reader)->header(), config);
-  LogScansSummary out;
-  std::unordered_set<uint64_t> seen;  // as IngestLog: a hash of the whole record
-  proto::LogRecord r;
-  while (true) {
-    auto next = (*reader)->Next(r);
-    if (!next) return next.error();
-    if (!*next) break;
-    if (r.has_sound_speed_profile()) {
-      (void)prep.UseProfile(r.sound_speed_profile());  // a bad profile keeps the previous one
-      continue;
-    }
-    if (!r.has_multibeam() && !r.has_range_scan()) continue;
-    if (!seen.insert(std::hash<std::string>{}(r.SerializeAsString())).second) {
-      ++out.duplicates;
-      continue;
-    }
-    const auto pose = poses.At(r.t());
-    if (!pose) {
-      prep.CountNoPose(r);
-      continue;
-    }
-    const PreparedScan scan = prep.Prepare(r, *pose);
-    if (!scan.points_map.empty()) on_scan(scan);
-  }
-  out.stats = prep.stats();
-  return out;
 }
 
 }  // namespace strata::ingest

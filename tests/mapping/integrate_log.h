@@ -7,20 +7,19 @@
 #include <filesystem>
 #include <vector>
 
-#include "strata/ingest/log_reader.h"
 #include "strata/ingest/pose_trajectory.h"
-#include "strata/ingest/scan_prep.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/tsdf_volume.h"
 
 namespace strata::mapping {
 
-/// Integrates every multibeam ping of `log` at its pose in `traj` (ray model), `batch`
-/// pings per IntegrateRays call, using the log's sound speed profiles.
+/// Integrates every scan of `log` at its pose in `traj` (ray model), `batch` scans per
+/// IntegrateRays call, through the scan loop of strata ingest (scan_loop.h).
 inline void IntegrateLog(const std::filesystem::path& log, const ingest::PoseTrajectory& traj,
                          TsdfVolume& volume, size_t batch_pings = 50) {
-  auto reader = ingest::LogReader::Open(log.string());
-  ASSERT_TRUE(reader.ok());
-  ingest::ScanPreparer prep((*reader)->header());
+  auto source = ingest::OpenRecordSource(log.string());
+  ASSERT_TRUE(source.ok());
+  ingest::ScanPreparer prep((*source)->header());
   std::vector<ingest::PreparedScan> batch;
   auto flush = [&] {
     std::vector<ScanView> views;
@@ -28,17 +27,12 @@ inline void IntegrateLog(const std::filesystem::path& log, const ingest::PoseTra
     volume.IntegrateRays(views);
     batch.clear();
   };
-  proto::LogRecord r;
-  while (*(*reader)->Next(r)) {
-    if (r.has_sound_speed_profile()) {
-      ASSERT_TRUE(prep.UseProfile(r.sound_speed_profile()).ok());
-    }
-    if (!r.has_multibeam()) continue;
-    const auto pose = traj.At(r.t());
-    if (!pose) continue;
-    batch.push_back(prep.Prepare(r, *pose));
+  const auto loop = ingest::ForEachScan(**source, prep, traj, {}, [&](const ingest::ScanVisit& v) {
+    batch.push_back(prep.Prepare(v.record, v.pose));
     if (batch.size() == batch_pings) flush();
-  }
+    return Result<void>{};
+  });
+  ASSERT_TRUE(loop.ok()) << loop.error().message;
   flush();
 }
 

@@ -91,20 +91,4 @@ class ScanPreparer {
   ScanPrepStats stats_;
 };
 
-/// What PrepareLogScans went through.
-struct LogScansSummary {
-  ScanPrepStats stats;
-  uint64_t duplicates = 0;  ///< scan records logged twice (prepared once)
-};
-
-/// Every scan of the log at `log_path` prepared at its pose in `poses` as `strata ingest`
-/// prepares it (ingest_log.h): sound speed profiles taken into use in log order, a scan
-/// record logged twice prepared once, scans without a pose (outside the trajectory or in a
-/// gap over 1 s) counted as no_pose. `on_scan` gets each scan with at least one point, in
-/// log order. Errors: the log's (kIo, kCorrupt, ...).
-Result<LogScansSummary> PrepareLogScans(const std::string& log_path, const PoseTrajectory& poses,
-                                        const std::function<void(const PreparedScan&)>& on_scan,
-                                        const ScanPrepConfig& config = {},
-                                        bool skip_corrupt = false);
-
 }  // namespace strata::ingest

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "strata/ingest/log_format.h"
+#include "strata/ingest/record_source.h"
 #include "strata/log.pb.h"
 #include "strata/result.h"
 
@@ -25,17 +26,10 @@ struct LogReaderOptions {
   size_t chunk_bytes = 1u << 20;
 };
 
-/// A byte range that --skip-corrupt jumped over, and why.
-struct SkippedRange {
-  uint64_t offset = 0;
-  uint64_t bytes = 0;
-  std::string reason;  ///< the error at the start of the range
-};
-
 /// Reads the preamble and header on Open, then one record per Next().
 /// Memory is bounded by one record (kMaxRecordBytes) plus one read chunk.
 /// Not thread-safe; one reader per thread.
-class LogReader {
+class LogReader final : public RecordSource {
  public:
   /// Opens `path` and reads its magic, version and header.
   /// Errors: kIo (cannot open), kCorrupt (bad magic or header frame), kTruncated (ends
@@ -50,34 +44,34 @@ class LogReader {
   static Result<std::unique_ptr<LogReader>> FromBytes(std::string bytes,
                                                       LogReaderOptions options = {});
 
-  ~LogReader();
+  ~LogReader() override;
   LogReader(const LogReader&) = delete;
   LogReader& operator=(const LogReader&) = delete;
 
-  const proto::LogHeader& header() const { return header_; }
+  const proto::LogHeader& header() const override { return header_; }
   uint32_t format_version() const { return format_version_; }
 
   /// Reads the next record into `record`.
   /// @return true: a record; false: the end (clean, or a truncated tail: see
   ///   truncated_bytes()). Error (kCorrupt, kIo): a bad record without skip_corrupt;
   ///   the reader stops there and every later call returns the same error.
-  Result<bool> Next(proto::LogRecord& record);
+  Result<bool> Next(proto::LogRecord& record) override;
 
   /// Byte offset of the frame of the record last returned by Next().
   uint64_t record_offset() const { return record_offset_; }
   /// Records returned so far.
   uint64_t records() const { return records_; }
   /// Bytes consumed so far (the file offset reached).
-  uint64_t offset() const;
+  uint64_t offset() const override;
   /// Bytes at the end that did not form a complete frame (dropped, not an error).
-  uint64_t truncated_bytes() const { return truncated_bytes_; }
+  uint64_t truncated_bytes() const override { return truncated_bytes_; }
   /// Offset where the truncated tail starts (valid if truncated_bytes() > 0).
   uint64_t truncated_offset() const { return truncated_offset_; }
   /// What skip_corrupt jumped over.
-  const std::vector<SkippedRange>& skipped() const { return skipped_; }
+  const std::vector<SkippedRange>& skipped() const override { return skipped_; }
   /// Lower-case hex SHA-256 of the whole file; empty unless compute_sha256 and the end
   /// was reached.
-  std::string sha256_hex() const;
+  std::string sha256_hex() const override;
 
  public:
   class Window;  ///< implementation detail (the sliding input buffer)
