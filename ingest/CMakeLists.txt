@@ -9,7 +9,9 @@ add_library(strata_ingest STATIC
   src/ingest_log.cpp
   src/ingest_log_parts.cpp
   src/localizer.cpp
+  src/localizer_filter.cpp
   src/localizer_output.cpp
+  src/localizer_updates.cpp
   src/pose_trajectory.cpp
   src/registration.cpp
   src/scan_prep.cpp
