@@ -10,7 +10,9 @@ add_library(strata_ingest STATIC
   src/ingest_log_parts.cpp
   src/ingest_pass.cpp
   src/localizer.cpp
+  src/localizer_filter.cpp
   src/localizer_output.cpp
+  src/localizer_updates.cpp
   src/pose_trajectory.cpp
   src/registration.cpp
   src/scan_loop.cpp
