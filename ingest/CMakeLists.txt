@@ -16,6 +16,7 @@ add_library(strata_ingest STATIC
   src/map_registration.cpp
   src/slam.cpp
   src/slam_io.cpp
+  src/slam_solve.cpp
   src/sound_speed.cpp)
 add_library(strata::ingest ALIAS strata_ingest)
 target_include_directories(strata_ingest PUBLIC include)

@@ -1,5 +1,5 @@
-// The soundings of one pass for strata slam (slam.cpp): points with their times, sensor
-// origins and attitudes, a hash grid for the neighbour searches, and the normals.
+// The soundings of one pass for strata slam (slam.cpp, slam_solve.cpp): points with their times,
+// sensor origins and attitudes, a hash grid for the neighbour searches, and the normals.
 #pragma once
 
 #include <tbb/parallel_for.h>
