@@ -4,6 +4,7 @@ add_library(strata_mapping STATIC
   src/frames.cpp
   src/site_frame.cpp
   src/tsdf_integrate.cpp
+  src/tsdf_batch.cpp
   src/tsdf_volume.cpp
   src/heightmap.cpp
   src/leaf_codec.cpp
@@ -32,5 +33,7 @@ target_link_libraries(strata_mapping
 target_include_directories(strata_mapping PRIVATE ${GeographicLib_INCLUDE_DIRS})
 # The march's AVX2 lanes and its scalar traversals must round alike (the leaves a band
 # needs are found by one, the voxels updated by the other): no fused multiply-adds, even
-# where the compiler is allowed FMA (-march=native).
-set_source_files_properties(src/tsdf_integrate.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# where the compiler is allowed FMA (-march=native). tsdf_batch.cpp alike: it shares the
+# inline code of tsdf_batch.h with tsdf_integrate.cpp.
+set_source_files_properties(src/tsdf_integrate.cpp src/tsdf_batch.cpp
+                            PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
