@@ -5,6 +5,7 @@ add_library(strata_sim STATIC
   src/sensors.cpp
   src/simulator.cpp
   src/site_json.cpp
+  src/survey.cpp
   src/terrain.cpp
   src/trajectory.cpp
   src/truth_io.cpp

@@ -54,10 +54,8 @@ void AppendU32(std::string& s, uint32_t v) {
   s.append(b, 4);
 }
 
-}  // namespace
-
-Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
-                                  const MeshConfig& config) {
+/// The checks of EncodeMeshGlb's arguments, in order; the first that fails is the error.
+Result<void> CheckMesh(const MeshTile& mesh, const TileId& id, const MeshConfig& config) {
   std::string why;
   if (!config.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, "mesh config: " + why);
   if (!IsValidTile(id) || !(id == mesh.id))
@@ -70,16 +68,30 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
     return MakeError(ErrorCode::kInvalidArgument, "GLB: bad triangle indices");
   for (const auto& p : mesh.positions)
     if (!p.allFinite()) return MakeError(ErrorCode::kInvalidArgument, "GLB: non-finite position");
-  const bool normals = config.normals && !mesh.normals.empty();
   if (!mesh.normals.empty() && mesh.normals.size() != mesh.positions.size())
     return MakeError(ErrorCode::kInvalidArgument, "GLB: one normal per vertex needed");
+  return {};
+}
 
-  // 1. Draco mesh: positions (and normals) per point, faces of point indices.
+/// The Draco side of a GLB: the mesh handed to Draco, its compressed bytes, and what the
+/// decoder makes of them (the accessors must describe that).
+struct DracoPayload {
   draco::Mesh dm;
+  int pos_id = -1, nrm_id = -1;  // attribute ids in dm
+  draco::EncoderBuffer encoded;
+  uint32_t pos_uid = 0;                // POSITION's unique id
+  uint32_t n_points = 0, n_faces = 0;  // of the decoded mesh
+  std::array<float, 3> lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
+};
+
+/// 1. Draco mesh: positions (and normals) per point, faces of point indices; encoded with
+/// edgebreaker at the configured (or automatic) quantization into `d.encoded`.
+Result<void> EncodeDraco(const MeshTile& mesh, const MeshConfig& config, bool normals,
+                         DracoPayload& d) {
+  draco::Mesh& dm = d.dm;
   dm.set_num_points(static_cast<uint32_t>(mesh.positions.size()));
-  const int pos_id = AddAttribute(dm, draco::GeometryAttribute::POSITION, mesh.positions);
-  const int nrm_id =
-      normals ? AddAttribute(dm, draco::GeometryAttribute::NORMAL, mesh.normals) : -1;
+  d.pos_id = AddAttribute(dm, draco::GeometryAttribute::POSITION, mesh.positions);
+  d.nrm_id = normals ? AddAttribute(dm, draco::GeometryAttribute::NORMAL, mesh.normals) : -1;
   for (size_t f = 0; f < mesh.indices.size(); f += 3) {
     dm.AddFace({draco::PointIndex(mesh.indices[f]), draco::PointIndex(mesh.indices[f + 1]),
                 draco::PointIndex(mesh.indices[f + 2])});
@@ -91,48 +103,39 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
       config.draco_position_bits ? config.draco_position_bits : AutoPositionBits(mesh));
   if (normals)
     encoder.SetAttributeQuantization(draco::GeometryAttribute::NORMAL, config.draco_normal_bits);
-  draco::EncoderBuffer encoded;
-  if (const draco::Status s = encoder.EncodeMeshToBuffer(dm, &encoded); !s.ok())
+  if (const draco::Status s = encoder.EncodeMeshToBuffer(dm, &d.encoded); !s.ok())
     return MakeError(ErrorCode::kInternal, std::string("Draco encode: ") + s.error_msg());
+  return {};
+}
 
-  // 2. The accessors must match the decompressed data (KHR_draco_mesh_compression,
-  // "accessors"; Draco may reorder and split vertices): decode it and describe that.
+/// 2. The accessors must match the decompressed data (KHR_draco_mesh_compression,
+/// "accessors"; Draco may reorder and split vertices): decodes `d.encoded` and records its
+/// point and face counts and the bounds of its positions.
+Result<void> DescribeDecoded(DracoPayload& d) {
   draco::DecoderBuffer in;
-  in.Init(encoded.data(), encoded.size());
+  in.Init(d.encoded.data(), d.encoded.size());
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&in);
   if (!decoded.ok())
     return MakeError(ErrorCode::kInternal,
                      std::string("Draco decode: ") + decoded.status().error_msg());
   const draco::Mesh& out = *decoded.value();
-  const uint32_t pos_uid = dm.attribute(pos_id)->unique_id();
-  const draco::PointAttribute* pos = out.GetAttributeByUniqueId(pos_uid);
+  d.pos_uid = d.dm.attribute(d.pos_id)->unique_id();
+  const draco::PointAttribute* pos = out.GetAttributeByUniqueId(d.pos_uid);
   if (!pos) return MakeError(ErrorCode::kInternal, "Draco: POSITION lost");
-  std::array<float, 3> lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
   for (uint32_t i = 0; i < out.num_points(); ++i) {
     std::array<float, 3> v;
     pos->GetMappedValue(draco::PointIndex(i), v.data());
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[a]), hi[a] = std::max(hi[a], v[a]);
+    for (int a = 0; a < 3; ++a)
+      d.lo[a] = std::min(d.lo[a], v[a]), d.hi[a] = std::max(d.hi[a], v[a]);
   }
+  d.n_points = out.num_points();
+  d.n_faces = out.num_faces();
+  return {};
+}
 
-  // 3. glTF JSON (glTF 2.0 sections 3.2-3.7; KHR_draco_mesh_compression "glTF Schema
-  // Updates": attributes name Draco unique ids, accessors have no bufferView).
-  const uint32_t n_points = out.num_points();
-  json accessors = json::array();
-  json attributes, draco_attributes;
-  accessors.push_back(
-      {{"componentType", kFloat}, {"count", n_points}, {"type", "VEC3"}, {"min", lo}, {"max", hi}});
-  attributes["POSITION"] = 0;
-  draco_attributes["POSITION"] = pos_uid;
-  if (normals) {
-    accessors.push_back({{"componentType", kFloat}, {"count", n_points}, {"type", "VEC3"}});
-    attributes["NORMAL"] = 1;
-    draco_attributes["NORMAL"] = dm.attribute(nrm_id)->unique_id();
-  }
-  // Index 65535 is the primitive restart value, not allowed for UNSIGNED_SHORT indices.
-  accessors.push_back({{"componentType", n_points <= 65535 ? kUnsignedShort : kUnsignedInt},
-                       {"count", 3 * out.num_faces()},
-                       {"type", "SCALAR"}});
+/// The extras of the node and the asset: where the tile is and what its positions mean.
+json TileExtras(const MeshTile& mesh, const TileId& id) {
   json extras = json::object();
   extras["origin_enu_m"] = {mesh.origin_map.x(), mesh.origin_map.y(), mesh.origin_map.z()};
   extras["origin_lon_deg"] = mesh.origin_lon_deg;
@@ -144,6 +147,32 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
                            {"height_m", mesh.site_origin.height_m}};
   extras["frame"] = "site ENU axes, metres, relative to origin_enu_m";
   extras["voxel_m"] = mesh.voxel_m;
+  return extras;
+}
+
+/// 3. glTF JSON (glTF 2.0 sections 3.2-3.7; KHR_draco_mesh_compression "glTF Schema
+/// Updates": attributes name Draco unique ids, accessors have no bufferView).
+json GltfJson(const MeshTile& mesh, const TileId& id, bool normals, const DracoPayload& d) {
+  const uint32_t n_points = d.n_points;
+  json accessors = json::array();
+  json attributes, draco_attributes;
+  accessors.push_back({{"componentType", kFloat},
+                       {"count", n_points},
+                       {"type", "VEC3"},
+                       {"min", d.lo},
+                       {"max", d.hi}});
+  attributes["POSITION"] = 0;
+  draco_attributes["POSITION"] = d.pos_uid;
+  if (normals) {
+    accessors.push_back({{"componentType", kFloat}, {"count", n_points}, {"type", "VEC3"}});
+    attributes["NORMAL"] = 1;
+    draco_attributes["NORMAL"] = d.dm.attribute(d.nrm_id)->unique_id();
+  }
+  // Index 65535 is the primitive restart value, not allowed for UNSIGNED_SHORT indices.
+  accessors.push_back({{"componentType", n_points <= 65535 ? kUnsignedShort : kUnsignedInt},
+                       {"count", 3 * d.n_faces},
+                       {"type", "SCALAR"}});
+  const json extras = TileExtras(mesh, id);
 
   json primitive = json::object();
   primitive["attributes"] = attributes;
@@ -156,7 +185,7 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
   json material = json::object();
   material["pbrMetallicRoughness"] = {
       {"baseColorFactor", {0.8, 0.8, 0.8, 1.0}}, {"metallicFactor", 0.0}, {"roughnessFactor", 1.0}};
-  const size_t bin_length = encoded.size();
+  const size_t bin_length = d.encoded.size();
   json gltf = json::object();
   gltf["asset"] = {{"version", "2.0"}, {"generator", "Strata mesh tiles"}, {"extras", extras}};
   gltf["extensionsUsed"] = json::array({kDraco});
@@ -170,9 +199,12 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
   gltf["bufferViews"] =
       json::array({json{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", bin_length}}});
   gltf["buffers"] = json::array({json{{"byteLength", bin_length}}});
+  return gltf;
+}
 
-  // 4. GLB (glTF 2.0 section 4.4): 12-byte header, JSON chunk padded with spaces, BIN chunk
-  // padded with zeros, both to 4 bytes; little-endian.
+/// 4. GLB (glTF 2.0 section 4.4): 12-byte header, JSON chunk padded with spaces, BIN chunk
+/// padded with zeros, both to 4 bytes; little-endian.
+std::string GlbBytes(const json& gltf, const draco::EncoderBuffer& encoded) {
   std::string text = gltf.dump();
   text.resize((text.size() + 3) & ~size_t{3}, ' ');
   std::string bin(encoded.data(), encoded.size());
@@ -189,6 +221,18 @@ Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
   AppendU32(glb, kChunkBin);
   glb += bin;
   return glb;
+}
+
+}  // namespace
+
+Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
+                                  const MeshConfig& config) {
+  if (auto ok = CheckMesh(mesh, id, config); !ok) return ok.error();
+  const bool normals = config.normals && !mesh.normals.empty();
+  DracoPayload d;
+  if (auto e = EncodeDraco(mesh, config, normals, d); !e) return e.error();
+  if (auto e = DescribeDecoded(d); !e) return e.error();
+  return GlbBytes(GltfJson(mesh, id, normals, d), d.encoded);
 }
 
 }  // namespace strata::mapping

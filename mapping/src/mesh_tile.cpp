@@ -1,3 +1,5 @@
+// Mesh tiles from the TSDF: the cut-out, the clipping and welding, and ExtractMeshTile's steps.
+// A little over 400 lines: the steps' loops call the clipping and welding, kept in this TU.
 #include "strata/mapping/mesh_tile.h"
 
 #include <meshoptimizer.h>
@@ -34,6 +36,55 @@ struct Cutout {
   openvdb::FloatGrid::Ptr sdf;
   openvdb::BoolGrid::Ptr cells;  ///< cells (by their min corner) whose edges may carry surface
 };
+
+/// The surface mask of a cut-out from its valid voxels (on the grid of `xform`).
+///
+/// OpenVDB's mask is by edge: the quad of an edge of cell ijk (its edges from ijk in +x,
+/// +y, +z) joins the vertices of the four cells around that edge, which together span
+/// ijk + [-1, 1]^3 except ijk - (1, 1, 1). The edges of ijk are meshed only if all those
+/// voxels are valid, so that every vertex comes from a well-observed cell: crossings
+/// between the back (solid, -trunc) or edges of the band and the unobserved background
+/// (+trunc) are not surface.
+openvdb::BoolGrid::Ptr SurfaceCells(const openvdb::BoolGrid& valid,
+                                    const openvdb::math::Transform& xform) {
+  openvdb::BoolGrid::Ptr cells = openvdb::BoolGrid::create(false);
+  cells->setTransform(xform.copy());
+  auto cell_acc = cells->getAccessor();
+  const auto& valid_tree = valid.tree();
+  // Leaf by leaf, the valid flags of the leaf and the voxel around it in a dense 10^3 block
+  // (27 leaf lookups instead of 26 per voxel).
+  std::array<uint8_t, 1000> near{};
+  const auto at = [](int x, int y, int z) { return (x + 1) * 100 + (y + 1) * 10 + (z + 1); };
+  for (auto leaf = valid_tree.cbeginLeaf(); leaf; ++leaf) {
+    const openvdb::Coord o = leaf->origin();
+    near.fill(0);
+    for (int d = 0; d < 27; ++d) {
+      const int dx = d % 3 - 1, dy = (d / 3) % 3 - 1, dz = d / 9 - 1;
+      const auto* nb =
+          d == 13 ? &*leaf : valid_tree.probeConstLeaf(o.offsetBy(8 * dx, 8 * dy, 8 * dz));
+      if (!nb) continue;
+      // The voxels of the neighbour within one of this leaf: all 8 along an axis where
+      // it is this leaf's, else the one next to it.
+      const int x0 = dx < 0 ? 7 : 0, x1 = dx > 0 ? 0 : 7;
+      const int y0 = dy < 0 ? 7 : 0, y1 = dy > 0 ? 0 : 7;
+      const int z0 = dz < 0 ? 7 : 0, z1 = dz > 0 ? 0 : 7;
+      for (int x = x0; x <= x1; ++x)
+        for (int y = y0; y <= y1; ++y)
+          for (int z = z0; z <= z1; ++z)
+            if (nb->isValueOn((x << 6) | (y << 3) | z))
+              near[at(x + 8 * dx, y + 8 * dy, z + 8 * dz)] = 1;
+    }
+    for (auto v = leaf->cbeginValueOn(); v; ++v) {
+      const openvdb::Index n = v.pos();
+      const int x = n >> 6, y = (n >> 3) & 7, z = n & 7;
+      bool all = true;
+      for (int d = 1; d < 27 && all; ++d)  // d = 0 is (-1, -1, -1)
+        all = near[at(x + d % 3 - 1, y + (d / 3) % 3 - 1, z + d / 9 - 1)];
+      if (all) cell_acc.setValueOn(v.getCoord());
+    }
+  }
+  return cells;
+}
 
 /// Copies the active voxels of the index columns [lo, hi] (x and y; fine index space, all
 /// z) that lie on the stride lattice into a grid of voxel `stride * voxel`, and builds the
@@ -82,48 +133,7 @@ Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const
       if (w >= min_code && std::abs(*v) < trunc) valid_acc.setValueOn(q);
     }
   });
-  // OpenVDB's mask is by edge: the quad of an edge of cell ijk (its edges from ijk in +x,
-  // +y, +z) joins the vertices of the four cells around that edge, which together span
-  // ijk + [-1, 1]^3 except ijk - (1, 1, 1). The edges of ijk are meshed only if all those
-  // voxels are valid, so that every vertex comes from a well-observed cell: crossings
-  // between the back (solid, -trunc) or edges of the band and the unobserved background
-  // (+trunc) are not surface.
-  c.cells = openvdb::BoolGrid::create(false);
-  c.cells->setTransform(c.sdf->transform().copy());
-  auto cell_acc = c.cells->getAccessor();
-  const auto& valid_tree = valid->tree();
-  // Leaf by leaf, the valid flags of the leaf and the voxel around it in a dense 10^3 block
-  // (27 leaf lookups instead of 26 per voxel).
-  std::array<uint8_t, 1000> near{};
-  const auto at = [](int x, int y, int z) { return (x + 1) * 100 + (y + 1) * 10 + (z + 1); };
-  for (auto leaf = valid_tree.cbeginLeaf(); leaf; ++leaf) {
-    const openvdb::Coord o = leaf->origin();
-    near.fill(0);
-    for (int d = 0; d < 27; ++d) {
-      const int dx = d % 3 - 1, dy = (d / 3) % 3 - 1, dz = d / 9 - 1;
-      const auto* nb =
-          d == 13 ? &*leaf : valid_tree.probeConstLeaf(o.offsetBy(8 * dx, 8 * dy, 8 * dz));
-      if (!nb) continue;
-      // The voxels of the neighbour within one of this leaf: all 8 along an axis where
-      // it is this leaf's, else the one next to it.
-      const int x0 = dx < 0 ? 7 : 0, x1 = dx > 0 ? 0 : 7;
-      const int y0 = dy < 0 ? 7 : 0, y1 = dy > 0 ? 0 : 7;
-      const int z0 = dz < 0 ? 7 : 0, z1 = dz > 0 ? 0 : 7;
-      for (int x = x0; x <= x1; ++x)
-        for (int y = y0; y <= y1; ++y)
-          for (int z = z0; z <= z1; ++z)
-            if (nb->isValueOn((x << 6) | (y << 3) | z))
-              near[at(x + 8 * dx, y + 8 * dy, z + 8 * dz)] = 1;
-    }
-    for (auto v = leaf->cbeginValueOn(); v; ++v) {
-      const openvdb::Index n = v.pos();
-      const int x = n >> 6, y = (n >> 3) & 7, z = n & 7;
-      bool all = true;
-      for (int d = 1; d < 27 && all; ++d)  // d = 0 is (-1, -1, -1)
-        all = near[at(x + d % 3 - 1, y + (d / 3) % 3 - 1, z + d / 9 - 1)];
-      if (all) cell_acc.setValueOn(v.getCoord());
-    }
-  }
+  c.cells = SurfaceCells(*valid, c.sdf->transform());
   return c;
 }
 
@@ -223,6 +233,144 @@ void Simplify(MeshTile& t, double error_m) {
   t.indices = std::move(out);
 }
 
+/// Triangle list of a mesh tile's surface: vertex indices into the mesher's points.
+using Triangles = std::vector<std::array<uint32_t, 3>>;
+
+/// A tile's header: its id, the site origin, the sampling voxel and the tile's origin (its
+/// centre at map height 0, in the map frame and as geodetic). No geometry yet.
+MeshTile StartTile(const SiteFrame& frame, const TileId& id, const MercatorRect& b, double cell_m) {
+  MeshTile tile;
+  tile.id = id;
+  tile.site_origin = frame.origin();
+  tile.voxel_m = cell_m;
+  tile.origin_map << MercatorToMap(frame, (b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2), 0.0;
+  const Geodetic og = frame.ToGeodetic(tile.origin_map);
+  tile.origin_lon_deg = og.lon_deg;
+  tile.origin_lat_deg = og.lat_deg;
+  tile.origin_h_m = og.height_m;
+  return tile;
+}
+
+/// 1. The tile's footprint in the map frame (a near-square, slightly rotated by the
+/// meridian convergence), plus the margin, as sampling-lattice index columns [lo, hi].
+void FootprintColumns(const SiteFrame& frame, const MercatorRect& b, int stride, double cell_m,
+                      const MeshConfig& config, openvdb::Coord& lo, openvdb::Coord& hi) {
+  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+  for (double u : {0.0, 0.5, 1.0}) {
+    for (double v : {0.0, 0.5, 1.0}) {
+      const Eigen::Vector2d p =
+          MercatorToMap(frame, b.x0 + u * (b.x1 - b.x0), b.y0 + v * (b.y1 - b.y0));
+      x0 = std::min(x0, p.x()), x1 = std::max(x1, p.x());
+      y0 = std::min(y0, p.y()), y1 = std::max(y1, p.y());
+    }
+  }
+  const double pad = (config.margin_voxels + 1) * cell_m;
+  const auto lattice = [&](double m, bool up) {
+    return stride * static_cast<int>(up ? std::ceil(m / cell_m) : std::floor(m / cell_m));
+  };
+  lo = openvdb::Coord(lattice(x0 - pad, false), lattice(y0 - pad, false), 0);
+  hi = openvdb::Coord(lattice(x1 + pad, true), lattice(y1 + pad, true), 0);
+}
+
+/// 2. The triangles of the mesher's polygons, pool by pool (its quads first, then its
+/// triangles), wound counter-clockwise seen from outside.
+Triangles Triangulate(const openvdb::tools::VolumeToMesh& mesher) {
+  const openvdb::Vec3s* pts = mesher.pointList().get();
+  Triangles tris;
+  for (size_t i = 0; i < mesher.polygonPoolListSize(); ++i) {
+    const openvdb::tools::PolygonPool& pool = mesher.polygonPoolList()[i];
+    for (size_t q = 0; q < pool.numQuads(); ++q) {
+      // OpenVDB quads are clockwise seen from outside (Houdini's convention): reversed,
+      // and split along the shorter diagonal.
+      const openvdb::Vec4I& v = pool.quad(q);
+      const uint32_t a = v[3], bq = v[2], c = v[1], d = v[0];
+      if ((pts[a] - pts[c]).lengthSqr() <= (pts[bq] - pts[d]).lengthSqr()) {
+        tris.push_back({a, bq, c});
+        tris.push_back({a, c, d});
+      } else {
+        tris.push_back({a, bq, d});
+        tris.push_back({bq, c, d});
+      }
+    }
+    for (size_t t = 0; t < pool.numTriangles(); ++t) {
+      const openvdb::Vec3I& v = pool.triangle(t);
+      tris.push_back({v[2], v[1], v[0]});
+    }
+  }
+  return tris;
+}
+
+/// 3. Vertex normals of the unclipped surface (area weighted), and each vertex a triangle
+/// uses in EPSG:3857 (the others are left default).
+std::vector<ClipVertex> MapVertices(const SiteFrame& frame,
+                                    const openvdb::tools::VolumeToMesh& mesher,
+                                    const Triangles& tris) {
+  const openvdb::Vec3s* pts = mesher.pointList().get();
+  const size_t n_pts = mesher.pointListSize();
+  const auto point = [&](uint32_t i) {
+    return Eigen::Vector3d(pts[i].x(), pts[i].y(), pts[i].z());
+  };
+  std::vector<Eigen::Vector3d> normal(n_pts, Eigen::Vector3d::Zero());
+  for (const auto& t : tris) {
+    const Eigen::Vector3d a = point(t[0]);
+    const Eigen::Vector3d area2 = (point(t[1]) - a).cross(point(t[2]) - a);
+    for (uint32_t i : t) normal[i] += area2;
+  }
+  std::vector<ClipVertex> verts(n_pts);
+  std::vector<char> mapped(n_pts, 0);
+  for (const auto& t : tris) {
+    for (uint32_t i : t) {
+      if (mapped[i]) continue;
+      mapped[i] = 1;
+      const Eigen::Vector3d p = point(i);
+      verts[i] = {MapToMercator(frame, p.x(), p.y()), p, normal[i].normalized()};
+    }
+  }
+  return verts;
+}
+
+/// 4. Clips every triangle at the tile's edges (Sutherland & Hodgman 1974): x first, then
+/// y, the same order in every tile, and fans the polygons left into `indices` (welded
+/// vertices into `weld`; degenerate triangles dropped).
+void ClipToTile(const MercatorRect& b, const std::vector<ClipVertex>& verts, const Triangles& tris,
+                VertexWelder& weld, std::vector<uint32_t>& indices) {
+  const std::array<std::array<double, 3>, 4> planes = {
+      {{0, b.x0, 1}, {0, b.x1, -1}, {1, b.y0, 1}, {1, b.y1, -1}}};
+  std::vector<ClipVertex> poly, next;
+  for (const auto& t : tris) {
+    poly = {verts[t[0]], verts[t[1]], verts[t[2]]};
+    for (const auto& [axis, value, sign] : planes) {
+      ClipHalfPlane(poly, static_cast<int>(axis), value, sign, next);
+      std::swap(poly, next);
+      if (poly.size() < 3) break;
+    }
+    if (poly.size() < 3) continue;
+    std::vector<uint32_t> ids;
+    for (const ClipVertex& v : poly) ids.push_back(weld.Add(v.p, v.n));
+    for (size_t j = 1; j + 1 < ids.size(); ++j) {
+      const uint32_t a = ids[0], bi = ids[j], c = ids[j + 1];
+      if (a == bi || bi == c || a == c) continue;
+      const Eigen::Vector3d& pa = weld.points[a];
+      if ((weld.points[bi] - pa).cross(weld.points[c] - pa).squaredNorm() < 1e-20) continue;
+      indices.insert(indices.end(), {a, bi, c});
+    }
+  }
+}
+
+/// 5. Tile-local positions (and normals) of the welded vertices the tile's triangles use,
+/// in the order of first use; vertices no triangle kept are dropped by the compaction.
+void CompactVertices(const VertexWelder& weld, bool normals, MeshTile& tile) {
+  std::vector<uint32_t> remap(weld.points.size(), ~0u);
+  for (uint32_t& i : tile.indices) {
+    if (remap[i] == ~0u) {
+      remap[i] = static_cast<uint32_t>(tile.positions.size());
+      tile.positions.push_back((weld.points[i] - tile.origin_map).cast<float>());
+      if (normals) tile.normals.push_back(weld.normals[i].normalized().cast<float>());
+    }
+    i = remap[i];
+  }
+}
+
 }  // namespace
 
 bool MeshConfig::IsValid(std::string* why) const {
@@ -255,34 +403,10 @@ Result<MeshTile> ExtractMeshTile(const TsdfVolume& volume, const SiteFrame& fram
     return MakeError(ErrorCode::kUnsupported,
                      "mesh tile " + id.ToString() + ": too far below the native zoom");
 
-  MeshTile tile;
-  tile.id = id;
-  tile.site_origin = frame.origin();
-  tile.voxel_m = cell_m;
   const MercatorRect b = TileBounds(id);
-  tile.origin_map << MercatorToMap(frame, (b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2), 0.0;
-  const Geodetic og = frame.ToGeodetic(tile.origin_map);
-  tile.origin_lon_deg = og.lon_deg;
-  tile.origin_lat_deg = og.lat_deg;
-  tile.origin_h_m = og.height_m;
-
-  // 1. The tile's footprint in the map frame (a near-square, slightly rotated by the
-  // meridian convergence), plus the margin, as sampling-lattice index columns.
-  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
-  for (double u : {0.0, 0.5, 1.0}) {
-    for (double v : {0.0, 0.5, 1.0}) {
-      const Eigen::Vector2d p =
-          MercatorToMap(frame, b.x0 + u * (b.x1 - b.x0), b.y0 + v * (b.y1 - b.y0));
-      x0 = std::min(x0, p.x()), x1 = std::max(x1, p.x());
-      y0 = std::min(y0, p.y()), y1 = std::max(y1, p.y());
-    }
-  }
-  const double pad = (config.margin_voxels + 1) * cell_m;
-  const auto lattice = [&](double m, bool up) {
-    return stride * static_cast<int>(up ? std::ceil(m / cell_m) : std::floor(m / cell_m));
-  };
-  const openvdb::Coord lo(lattice(x0 - pad, false), lattice(y0 - pad, false), 0);
-  const openvdb::Coord hi(lattice(x1 + pad, true), lattice(y1 + pad, true), 0);
+  MeshTile tile = StartTile(frame, id, b, cell_m);
+  openvdb::Coord lo, hi;
+  FootprintColumns(frame, b, stride, cell_m, config, lo, hi);
 
   // 2. Surface of the masked cells (OpenVDB volumeToMesh, adaptivity 0: one vertex per
   // cell, one quad per crossed edge).
@@ -291,89 +415,13 @@ Result<MeshTile> ExtractMeshTile(const TsdfVolume& volume, const SiteFrame& fram
   openvdb::tools::VolumeToMesh mesher(/*isovalue=*/0.0, /*adaptivity=*/0.0);
   mesher.setSurfaceMask(cut.cells);
   mesher(*cut.sdf);
-  const openvdb::Vec3s* pts = mesher.pointList().get();
-  std::vector<std::array<uint32_t, 3>> tris;
-  for (size_t i = 0; i < mesher.polygonPoolListSize(); ++i) {
-    const openvdb::tools::PolygonPool& pool = mesher.polygonPoolList()[i];
-    for (size_t q = 0; q < pool.numQuads(); ++q) {
-      // OpenVDB quads are clockwise seen from outside (Houdini's convention): reversed,
-      // and split along the shorter diagonal.
-      const openvdb::Vec4I& v = pool.quad(q);
-      const uint32_t a = v[3], bq = v[2], c = v[1], d = v[0];
-      if ((pts[a] - pts[c]).lengthSqr() <= (pts[bq] - pts[d]).lengthSqr()) {
-        tris.push_back({a, bq, c});
-        tris.push_back({a, c, d});
-      } else {
-        tris.push_back({a, bq, d});
-        tris.push_back({bq, c, d});
-      }
-    }
-    for (size_t t = 0; t < pool.numTriangles(); ++t) {
-      const openvdb::Vec3I& v = pool.triangle(t);
-      tris.push_back({v[2], v[1], v[0]});
-    }
-  }
+  const Triangles tris = Triangulate(mesher);
   if (tris.empty()) return tile;
 
-  // 3. Vertex normals of the unclipped surface (area weighted), and each vertex in
-  // EPSG:3857.
-  const size_t n_pts = mesher.pointListSize();
-  const auto point = [&](uint32_t i) {
-    return Eigen::Vector3d(pts[i].x(), pts[i].y(), pts[i].z());
-  };
-  std::vector<Eigen::Vector3d> normal(n_pts, Eigen::Vector3d::Zero());
-  for (const auto& t : tris) {
-    const Eigen::Vector3d a = point(t[0]);
-    const Eigen::Vector3d area2 = (point(t[1]) - a).cross(point(t[2]) - a);
-    for (uint32_t i : t) normal[i] += area2;
-  }
-  std::vector<ClipVertex> verts(n_pts);
-  std::vector<char> mapped(n_pts, 0);
-  for (const auto& t : tris) {
-    for (uint32_t i : t) {
-      if (mapped[i]) continue;
-      mapped[i] = 1;
-      const Eigen::Vector3d p = point(i);
-      verts[i] = {MapToMercator(frame, p.x(), p.y()), p, normal[i].normalized()};
-    }
-  }
-
-  // 4. Clip every triangle at the tile's edges (Sutherland & Hodgman 1974): x first, then
-  // y, the same order in every tile, and fan the polygons left.
-  const std::array<std::array<double, 3>, 4> planes = {
-      {{0, b.x0, 1}, {0, b.x1, -1}, {1, b.y0, 1}, {1, b.y1, -1}}};
+  const std::vector<ClipVertex> verts = MapVertices(frame, mesher, tris);  // 3.
   VertexWelder weld;
-  std::vector<ClipVertex> poly, next;
-  for (const auto& t : tris) {
-    poly = {verts[t[0]], verts[t[1]], verts[t[2]]};
-    for (const auto& [axis, value, sign] : planes) {
-      ClipHalfPlane(poly, static_cast<int>(axis), value, sign, next);
-      std::swap(poly, next);
-      if (poly.size() < 3) break;
-    }
-    if (poly.size() < 3) continue;
-    std::vector<uint32_t> ids;
-    for (const ClipVertex& v : poly) ids.push_back(weld.Add(v.p, v.n));
-    for (size_t j = 1; j + 1 < ids.size(); ++j) {
-      const uint32_t a = ids[0], bi = ids[j], c = ids[j + 1];
-      if (a == bi || bi == c || a == c) continue;
-      const Eigen::Vector3d& pa = weld.points[a];
-      if ((weld.points[bi] - pa).cross(weld.points[c] - pa).squaredNorm() < 1e-20) continue;
-      tile.indices.insert(tile.indices.end(), {a, bi, c});
-    }
-  }
-
-  // 5. Tile-local positions; vertices no triangle kept are dropped by the compaction.
-  std::vector<uint32_t> remap(weld.points.size(), ~0u);
-  for (uint32_t& i : tile.indices) {
-    if (remap[i] == ~0u) {
-      remap[i] = static_cast<uint32_t>(tile.positions.size());
-      tile.positions.push_back((weld.points[i] - tile.origin_map).cast<float>());
-      if (config.normals) tile.normals.push_back(weld.normals[i].normalized().cast<float>());
-    }
-    i = remap[i];
-  }
-
+  ClipToTile(b, verts, tris, weld, tile.indices);  // 4.
+  CompactVertices(weld, config.normals, tile);     // 5.
   // 6. Level of detail.
   Simplify(tile,
            k == 0 ? config.base_error_m : voxel_m * std::ldexp(1.0, k) * config.lod_error_voxels);
