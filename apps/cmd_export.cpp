@@ -44,6 +44,7 @@ void RunExportTiles(const ExportTilesOptions& o) {
   const mapping::SiteTiling tiling = TilingOf(volume, frame, o.tile_px);
   mapping::DemConfig config;
   config.tile_px = o.tile_px;
+  if (std::string why; !config.IsValid(&why)) throw CLI::ValidationError(why);
   const auto tiles = mapping::BuildDemPyramid(volume, frame, tiling, config);
   const mapping::DemEncoding enc =
       o.encoding == "mapbox" ? mapping::DemEncoding::kMapbox : mapping::DemEncoding::kTerrarium;
@@ -123,6 +124,7 @@ void RunDiff(const DiffOptions& o) {
   mapping::VolumeOptions vo;
   vo.lod_sigmas = o.lod_sigmas;
   if (!polygons.empty()) vo.polygons = &polygons;
+  if (std::string why; !vo.IsValid(&why)) throw CLI::ValidationError(why);
   const mapping::VolumeReport r = mapping::ComputeVolumes(h[0], h[1], vo);
   if (o.json) {
     const nlohmann::json j = {{"from", o.from},

@@ -5,7 +5,8 @@
 add_library(strata_client STATIC
   cpp/src/client.cpp
   cpp/src/fetch.cpp
-  cpp/src/watch.cpp)
+  cpp/src/watch.cpp
+  cpp/src/options_valid.cpp)
 add_library(strata::client ALIAS strata_client)
 target_include_directories(strata_client PUBLIC cpp/include)
 target_link_libraries(strata_client

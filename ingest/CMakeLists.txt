@@ -14,6 +14,7 @@ add_library(strata_ingest STATIC
   src/registration.cpp
   src/scan_prep.cpp
   src/map_registration.cpp
+  src/options_valid.cpp
   src/slam.cpp
   src/slam_io.cpp
   src/sound_speed.cpp)

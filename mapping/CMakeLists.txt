@@ -21,6 +21,7 @@ add_library(strata_mapping STATIC
   src/volumes.cpp
   src/dem_export.cpp
   src/mesh_tile.cpp
+  src/options_valid.cpp
   src/glb_writer.cpp)
 add_library(strata::mapping ALIAS strata_mapping)
 target_include_directories(strata_mapping PUBLIC include)

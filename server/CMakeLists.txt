@@ -10,7 +10,8 @@ endif()
 add_library(strata_server_core STATIC
   src/request_target.cpp
   src/auth.cpp
-  src/metrics.cpp)
+  src/metrics.cpp
+  src/options_valid_core.cpp)
 add_library(strata::server_core ALIAS strata_server_core)
 target_include_directories(strata_server_core PUBLIC include)
 target_link_libraries(strata_server_core
@@ -27,7 +28,8 @@ if(NOT STRATA_FUZZ)
     src/api_routes.cpp
     src/server_state.cpp
     src/http_server.cpp
-    src/ws_ingest.cpp)
+    src/ws_ingest.cpp
+    src/options_valid.cpp)
   add_library(strata::server ALIAS strata_server)
   target_include_directories(strata_server PUBLIC include)
   target_link_libraries(strata_server

@@ -2,6 +2,7 @@
 add_library(strata_sim STATIC
   src/config.cpp
   src/multibeam.cpp
+  src/options_valid.cpp
   src/sensors.cpp
   src/simulator.cpp
   src/site_json.cpp

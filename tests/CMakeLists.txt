@@ -45,11 +45,13 @@ target_compile_definitions(reliability_test PRIVATE STRATA_BIN="$<TARGET_FILE:st
 add_dependencies(reliability_test strata)
 
 strata_test(sim_test SOURCES sim/sim_physics_test.cpp sim/sim_log_test.cpp
+  sim/options_valid_test.cpp
   LIBS strata::sim strata::ingest GDAL::GDAL nlohmann_json::nlohmann_json)
 target_compile_definitions(sim_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(mapping_sim_test SOURCES mapping/tsdf_sim_test.cpp
   LIBS strata::mapping strata::ingest strata::sim)
 strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test.cpp
+  ingest/options_valid_test.cpp
   LIBS strata::ingest nlohmann_json::nlohmann_json)
 target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)
@@ -57,7 +59,8 @@ strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest
 strata_test(core_test SOURCES core/tiles_test.cpp core/geographic_grid_test.cpp core/ws_messages_test.cpp
   LIBS strata::core nlohmann_json::nlohmann_json)
 strata_test(products_test SOURCES mapping/dem_tile_test.cpp
-  mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp LIBS strata::mapping GDAL::GDAL)
+  mapping/dem_pyramid_test.cpp mapping/volumes_test.cpp mapping/options_valid_test.cpp
+  LIBS strata::mapping GDAL::GDAL)
 strata_test(products_sim_test SOURCES mapping/volumes_sim_test.cpp
   LIBS strata::mapping strata::ingest strata::sim GDAL::GDAL)
 strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_test.cpp
@@ -66,10 +69,10 @@ strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_
 strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
 strata_test(server_test SOURCES server/handler_test.cpp server/route_table_test.cpp
-  server/lru_cache_test.cpp
+  server/lru_cache_test.cpp server/options_valid_test.cpp
   LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_include_directories(server_test PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
-strata_test(client_test SOURCES clients/client_live_test.cpp
+strata_test(client_test SOURCES clients/client_live_test.cpp clients/options_valid_test.cpp
   LIBS strata::client strata::server strata::mapping strata::ingest strata::sim Boost::headers
        Boost::system Threads::Threads nlohmann_json::nlohmann_json)
 target_compile_definitions(client_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>")

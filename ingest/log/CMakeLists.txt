@@ -9,7 +9,8 @@ add_library(strata_log STATIC
   src/log_reader.cpp
   src/log_writer.cpp
   src/log_summary.cpp
-  src/log_sample.cpp)
+  src/log_sample.cpp
+  src/options_valid.cpp)
 add_library(strata::log ALIAS strata_log)
 target_include_directories(strata_log PUBLIC include)
 target_link_libraries(strata_log PUBLIC strata::core strata::proto PRIVATE OpenSSL::Crypto strata_warnings)

@@ -151,11 +151,8 @@ Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string
 Result<ConsistencyReport> EvaluateConsistency(const std::string& log_path,
                                               const PoseTrajectory& poses,
                                               const ConsistencyOptions& o) {
-  if (!(o.cell_m > 0.01 && o.cell_m <= 100) || o.min_points < 3 || !(o.max_slope > 0) ||
-      !(o.pass_turn_deg > 0 && o.pass_turn_deg < 180))
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "consistency: cell 0.01..100 m, min points >= 3, max slope > 0 and a "
-                     "turn angle in (0, 180) degrees are needed");
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "consistency options: " + why);
   if (poses.size() < 2)
     return MakeError(ErrorCode::kInvalidArgument, "consistency: the trajectory has no poses");
   ConsistencyReport report;

@@ -30,6 +30,8 @@ constexpr const char* kDirection[6] = {"rotation x",    "rotation y",    "rotati
 Result<IcpResult> AlignPointToPlane(const std::vector<Eigen::Vector3f>& source,
                                     const std::vector<Eigen::Vector3f>& target,
                                     const Eigen::Isometry3d& initial, const IcpOptions& o) {
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "registration options: " + why);
   if (target.size() < static_cast<size_t>(std::max(o.normal_neighbours, 3)) ||
       source.size() < o.min_correspondences)
     return MakeError(ErrorCode::kInvalidArgument,

@@ -30,6 +30,8 @@ Error GdalError(const std::string& what) {
 Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const std::string& crs,
                                const std::string& vertical_datum, const std::string& path,
                                const DemConfig& config) {
+  if (std::string why; !config.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "dem config: " + why);
   static std::once_flag once;
   std::call_once(once, [] { GDALAllRegister(); });
   if (h.nx == 0) return MakeError(ErrorCode::kInvalidArgument, "the surface is empty");

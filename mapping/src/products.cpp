@@ -209,6 +209,8 @@ Result<DemTile> DemTileOf(const TileRow& row) { return UnpackDemTile(row.id, row
 Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const ChangeSet& changes,
                                             const SiteFrame& frame, const Store& store,
                                             const ProductConfig& config) {
+  if (std::string why; !config.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "product config: " + why);
   const double vs = volume.config().voxel_m;
   const int px = config.dem.tile_px;
   auto latest = store.LatestId();

@@ -173,6 +173,8 @@ Server::~Server() {
 }
 
 Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
+  if (std::string why; !options.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "server options: " + why);
   // Past a file-size limit (ulimit -f) a staged upload's write fails with EFBIG (answered
   // 507) instead of the signal ending the process.
   std::signal(SIGXFSZ, SIG_IGN);
@@ -183,8 +185,6 @@ Result<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   impl->state->run_slow = [raw = impl.get()](std::function<void()> job) {
     net::post(raw->slow_pool, std::move(job));
   };
-  if (options.tls_cert_file.empty() != options.tls_key_file.empty())
-    return MakeError(ErrorCode::kInvalidArgument, "TLS needs both --tls-cert and --tls-key");
   if (!options.tls_cert_file.empty()) {
     impl->tls = std::make_unique<net::ssl::context>(net::ssl::context::tls_server);
     impl->tls->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 |

@@ -225,6 +225,8 @@ TileService::~TileService() = default;
 
 Result<std::unique_ptr<TileService>> TileService::Open(const std::string& dir,
                                                        const ServiceConfig& config) {
+  if (std::string why; !config.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "service config: " + why);
   auto impl = std::make_unique<Impl>(config.cache_bytes);
   impl->dir = dir;
   impl->config = config;

@@ -16,6 +16,7 @@ double Cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
 
 Trajectory::Trajectory(std::vector<Eigen::Vector2d> w, MotionParams motion, double t0_s)
     : m_(motion), t0_(t0_s) {
+  if (std::string why; !m_.IsValid(&why)) throw std::invalid_argument("motion params: " + why);
   if (w.size() < 2) throw std::invalid_argument("trajectory needs at least two waypoints");
   for (size_t i = 1; i < w.size(); ++i) {
     if ((w[i] - w[i - 1]).norm() < 1e-6) {

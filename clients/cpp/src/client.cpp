@@ -176,6 +176,8 @@ Result<Response> Client::GetOnce(std::string_view target, std::string_view if_no
 }
 
 Result<Response> Client::Get(std::string_view target, std::string_view if_none_match) {
+  if (std::string why; !options_.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "client options: " + why);
   if (target.empty() || target[0] != '/')
     return MakeError(ErrorCode::kInvalidArgument,
                      "request target '" + std::string(target) + "' must start with /");

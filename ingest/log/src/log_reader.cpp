@@ -129,6 +129,8 @@ uint64_t LogReader::offset() const { return window_->offset(); }
 
 Result<std::unique_ptr<LogReader>> LogReader::Open(const std::string& path,
                                                    LogReaderOptions options) {
+  if (std::string why; !options.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "log reader options: " + why);
   // A log is a file: it is read more than once and its size is its progress. A FIFO or a
   // device (/dev/zero) would be read once, or forever.
   std::error_code ec;
@@ -159,6 +161,8 @@ Result<std::unique_ptr<LogReader>> LogReader::FromBytes(std::string bytes,
 Result<std::unique_ptr<LogReader>> LogReader::FromStream(std::unique_ptr<std::istream> in,
                                                          std::string name,
                                                          LogReaderOptions options) {
+  if (std::string why; !options.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "log reader options: " + why);
   std::unique_ptr<LogReader> reader(new LogReader(std::move(in), std::move(name), options));
   if (auto r = reader->ReadPreamble(); !r) {
     return MakeError(r.error().code, reader->name_ + ": " + r.error().message);

@@ -37,6 +37,8 @@ struct ConsistencyOptions {
   int min_points = 4;      ///< per pass and cell
   double max_slope = 1.0;  ///< rise over run; steeper cells are left out
   ScanPrepConfig prep;
+  /// False with a reason naming the field ("prep: ..." for its own) if out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// One pass of the trajectory.

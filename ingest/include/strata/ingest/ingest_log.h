@@ -51,6 +51,8 @@ struct IngestOptions {
   double default_sigma_pos_m = 0.1, default_sigma_rot_rad = 0.0087;
   /// If set, the scans' corrected poses (TUM) are written here (with --register).
   std::string registered_poses_path;
+  /// False with a reason naming the field ("prep: ...", "registration: ...") if out of range.
+  bool IsValid(std::string* why) const;
 };
 
 struct IngestSummary {

@@ -71,6 +71,8 @@ struct LocalizerOptions {
   bool smooth = true;
   double node_interval_s = 0.1;  ///< smoother node spacing when no update arrives
   bool skip_corrupt = false;     ///< resynchronize past corrupt records (LogReader)
+  /// False with a reason naming the field for a value out of range (LocalizeLog's check).
+  bool IsValid(std::string* why) const;
 };
 
 /// Per-sensor statistics of one run.

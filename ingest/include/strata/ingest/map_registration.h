@@ -32,6 +32,7 @@
 
 #include <Eigen/Core>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "strata/ingest/pose_trajectory.h"
@@ -55,6 +56,8 @@ struct MapRegistrationOptions {
   double gate_chi2 = 22.46;     ///< 6 degrees of freedom, 99.9 %
   double q_pos_m = 0.005;       ///< random walk of the correction, m per sqrt(s)
   double q_rot_rad = 0.0002;    ///< rad per sqrt(s)
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 struct MapRegistrationStats {

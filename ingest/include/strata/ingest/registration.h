@@ -31,6 +31,8 @@ struct IcpOptions {
   double degenerate_ratio = 1e-3;
   double converged_m = 1e-5;  ///< step size (translation, and rotation x radius) that ends it
   size_t min_correspondences = 50;
+  /// False with a reason naming the field for a value out of range (AlignPointToPlane's).
+  bool IsValid(std::string* why) const;
 };
 
 struct IcpResult {

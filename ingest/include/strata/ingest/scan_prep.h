@@ -33,6 +33,8 @@ struct ScanPrepConfig {
   /// vector in the body frame, q_body_sensor -> exp(boresight) q_body_sensor (e.g. the
   /// boresight that strata slam estimates). Zero: the header as it is.
   Eigen::Vector3d boresight_rad = Eigen::Vector3d::Zero();
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// One scan in the map frame.

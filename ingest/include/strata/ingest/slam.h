@@ -79,6 +79,8 @@ struct SlamOptions {
   /// library's callers choose), on in `strata slam` unless --no-boresight.
   bool estimate_boresight = false;
   double boresight_sigma_rad = 0.035;
+  /// False with a reason naming the field ("consistency: ..." for its own) if out of range.
+  bool IsValid(std::string* why) const;
 };
 
 struct SlamIteration {

@@ -27,6 +27,8 @@ struct DemConfig {
   /// A priori vertical sigma of one sounding, m: the uncertainty band is this over the
   /// square root of the observation count (the TSDF keeps no per-voxel variance).
   double sounding_sigma_m = 0.05;
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// Where a site's tiles are: its bounds in EPSG:3857 and its zoom range.

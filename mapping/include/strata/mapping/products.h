@@ -25,6 +25,8 @@ struct ProductConfig {
   /// near field of a 3D view; lower zooms are DEM only). 0 = none.
   int mesh_levels = 2;
   MeshConfig mesh;
+  /// False with a reason naming the field ("dem: ...", "mesh: ...") if out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// The site's DEM zooms: native (cells no larger than a voxel) and the overview zoom of

@@ -41,6 +41,8 @@ struct VolumeOptions {
   double sounding_sigma_m = 0.05;  ///< per-sounding vertical sigma; cell sigma = this / sqrt(w)
   double lod_sigmas = 1.96;        ///< level of detection (95 %)
   const std::vector<Polygon>* polygons = nullptr;  ///< restrict to their union
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 struct VolumeReport {

@@ -160,6 +160,8 @@ Result<WsProtocols> ParseWsProtocols(std::string_view header);
 struct TicketOptions {
   std::chrono::milliseconds lifetime{30'000};  ///< from Issue to the last valid Redeem
   std::size_t max_tickets = 4096;              ///< outstanding tickets; the oldest go first
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// One-time WebSocket tickets: an authenticated HTTP call (e.g. POST /api/v1/ws-ticket)

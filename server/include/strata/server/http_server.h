@@ -50,6 +50,8 @@ struct ServerOptions {
   std::chrono::milliseconds idle_timeout{60'000};    ///< keep-alive between requests
   std::chrono::milliseconds poll_interval{10};       ///< checks the store for new versions
   std::chrono::milliseconds shutdown_grace{10'000};  ///< in-flight work on SIGTERM
+  /// False with a reason naming the field for a value out of range (Server::Start's).
+  bool IsValid(std::string* why) const;
 };
 
 /// A running server.

@@ -35,6 +35,8 @@ struct ServiceConfig {
   size_t cache_bytes = size_t{256} << 20;  ///< tile bytes, decoded rows and row lookups
   int store_handles = 4;                   ///< read-only store connections
   size_t diff_cache_entries = 8;           ///< reconstructed version pairs for /api/v1/diff
+  /// False with a reason naming the field for a value out of range (TileService::Open's).
+  bool IsValid(std::string* why) const;
 };
 
 /// Where a layer's tiles are: zooms and the bounds of the native-zoom footprint.

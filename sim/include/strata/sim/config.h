@@ -81,6 +81,8 @@ struct WaterParams {
   // Sound speed profile: surface speed, falling linearly to deep speed at knee depth.
   double ssp_surface_mps = 1500, ssp_deep_mps = 1480, ssp_knee_m = 10;
   double ssp_logged_offset_mps = 0;  ///< error of the profile the vehicle logs
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// Everything the simulator needs; `Scenario(name)` fills it.
@@ -116,6 +118,8 @@ struct SimConfig {
   GnssNoise gnss;
   WaterParams water;
   bool noiseless = false;  ///< all sensor noise, biases and failures off (tests)
+  /// False with a reason naming the field ("water: ..." for its own) if out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// The named scenario's configuration ("small", "bejanca", "hrov", "excavation").

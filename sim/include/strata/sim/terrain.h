@@ -55,6 +55,8 @@ struct PitParams {
   int boulders = 6;
   double margin_m = 25;  ///< flat shelf around the pit in the grid
   double cell_m = 0.25;
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// The parametric pit: rounded-rectangle benches with steep faces, a ramp down the

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <string>
 #include <vector>
 
 namespace strata::sim {
@@ -28,6 +29,8 @@ struct MotionParams {
   double pitch_amp_rad = 0.015, pitch_period_s = 5.7;
   double heave_amp_m = 0.05, heave_period_s = 6.1;
   double yaw_amp_rad = 0.01, yaw_period_s = 11.0;
+  /// False with a reason naming the field for a value out of range (Trajectory's check).
+  bool IsValid(std::string* why) const;
 };
 
 /// A horizontal path through waypoints with arcs at the corners, driven at constant

@@ -48,6 +48,8 @@ struct ClientOptions {
   std::chrono::milliseconds timeout{30'000};
   /// Largest response body accepted.
   uint64_t max_body_bytes = uint64_t{256} << 20;
+  /// False with a reason naming the field for a value out of range (Client::Get's).
+  bool IsValid(std::string* why) const;
 };
 
 /// One HTTP response, whatever its status.

@@ -36,6 +36,8 @@ struct FetchOptions {
   std::string out_dir;
   /// Refuse to start a mirror of more tiles than this (a typo in a bbox or zoom).
   uint64_t max_tiles = 1'000'000;
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 struct FetchReport {

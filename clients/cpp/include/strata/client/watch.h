@@ -37,6 +37,8 @@ struct WatchOptions {
   /// Without any frame from the server for this long, a ping; without an answer for as
   /// long again, the connection is taken as dead and reopened.
   std::chrono::milliseconds idle_timeout{20'000};
+  /// False with a reason naming the field for a value out of range.
+  bool IsValid(std::string* why) const;
 };
 
 /// What the watcher reports.

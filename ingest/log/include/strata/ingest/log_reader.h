@@ -23,6 +23,8 @@ struct LogReaderOptions {
   bool compute_sha256 = false;
   /// Bytes per read from the file.
   size_t chunk_bytes = 1u << 20;
+  /// False with a reason naming the field for a value out of range (FromStream checks it).
+  bool IsValid(std::string* why) const;
 };
 
 /// A byte range that --skip-corrupt jumped over, and why.
