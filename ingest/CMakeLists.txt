@@ -18,6 +18,7 @@ add_library(strata_ingest STATIC
   src/scan_loop.cpp
   src/scan_prep.cpp
   src/map_registration.cpp
+  src/options_valid.cpp
   src/slam.cpp
   src/slam_io.cpp
   src/slam_solve.cpp

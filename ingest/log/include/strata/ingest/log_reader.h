@@ -24,6 +24,8 @@ struct LogReaderOptions {
   bool compute_sha256 = false;
   /// Bytes per read from the file.
   size_t chunk_bytes = 1u << 20;
+  /// False with a reason naming the field for a value out of range (FromStream checks it).
+  bool IsValid(std::string* why) const;
 };
 
 /// Reads the preamble and header on Open, then one record per Next().
