@@ -21,7 +21,7 @@ using json = nlohmann::ordered_json;
 struct EvalOptions {
   std::string ref, est;
   ingest::TrajectoryFormat format = ingest::TrajectoryFormat::kTum;
-  ingest::EvalConfig config;
+  ingest::PoseErrorOptions config;
   bool json = false;
   double from_s = -INFINITY, to_s = INFINITY;  ///< window on the estimate's times
 };
@@ -121,7 +121,7 @@ struct CalibrateOptions {
   std::string ref, target;
   ingest::TrajectoryFormat format = ingest::TrajectoryFormat::kTum;
   double max_diff_s = 0.01;
-  ingest::HandEyeConfig hand_eye;
+  ingest::HandEyeOptions hand_eye;
   bool json = false;
 };
 

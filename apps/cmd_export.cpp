@@ -42,7 +42,7 @@ void RunExportTiles(const ExportTilesOptions& o) {
   const auto& s = store->site();
   const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
   const mapping::SiteTiling tiling = TilingOf(volume, frame, o.tile_px);
-  mapping::DemConfig config;
+  mapping::DemOptions config;
   config.tile_px = o.tile_px;
   if (std::string why; !config.IsValid(&why)) throw CLI::ValidationError(why);
   const auto tiles = mapping::BuildDemPyramid(volume, frame, tiling, config);

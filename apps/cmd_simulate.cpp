@@ -18,7 +18,7 @@ struct SimulateOptions {
 };
 
 void RunSimulate(const SimulateOptions& o) {
-  sim::SimConfig config;
+  sim::SimOptions config;
   if (!sim::ScenarioConfig(o.scenario, config)) {
     throw CLI::ValidationError(
         "--scenario", "unknown scenario '" + o.scenario + "' (small, bejanca, hrov, excavation)");

@@ -131,9 +131,9 @@ int main(int argc, char** argv) {
     v.IntegrateRays(views);
     return v.TakeChanges();
   };
-  mapping::ProductConfig dem_only;
+  mapping::ProductOptions dem_only;
   dem_only.mesh_levels = 0;
-  const mapping::ProductConfig with_mesh;
+  const mapping::ProductOptions with_mesh;
   if (part('2')) {
     mapping::TsdfVolume v(site.tsdf);
     const mapping::ChangeSet one = changes_of(mid, mid + 1, v);

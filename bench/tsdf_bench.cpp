@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
   const std::string scenario = argc > 1 ? argv[1] : "bejanca";
   const fs::path dir =
       fs::temp_directory_path() / ("strata-tsdf-bench-" + std::to_string(getpid()));
-  sim::SimConfig c;
+  sim::SimOptions c;
   if (!sim::ScenarioConfig(scenario, c)) return 2;
   if (auto s = sim::Simulate(c, dir.string()); !s) {
     std::fprintf(stderr, "%s\n", s.error().message.c_str());
@@ -207,7 +207,7 @@ int main(int argc, char** argv) {
     const double t_peer = run_baseline(false);
     best_peer = std::min(best_peer, t_peer);
     for (double band : {0.0, 3.0}) {
-      mapping::TsdfConfig config;
+      mapping::TsdfOptions config;
       config.carve_band_m = band;
       mapping::TsdfVolume volume(config);
       t0 = std::chrono::steady_clock::now();

@@ -1,6 +1,8 @@
 // One side of the A/B: included by side_a.cpp / side_b.cpp after that side's integrator
 // sources, with AB_RUN naming the function.
 #include <chrono>
+#include <type_traits>
+#include <utility>
 
 namespace {
 struct Hasher {
@@ -18,7 +20,8 @@ struct Hasher {
 
 AbResult AB_RUN(const std::vector<std::vector<AbScan>>& batches, double band) {
   openvdb::initialize();
-  strata::mapping::TsdfConfig config;
+  // The options type by what config() returns: TsdfOptions now, TsdfConfig in older revisions.
+  std::remove_cvref_t<decltype(std::declval<strata::mapping::TsdfVolume&>().config())> config;
   config.carve_band_m = band;
   strata::mapping::TsdfVolume volume(config);
   Hasher h;

@@ -58,7 +58,7 @@ Result<FrameAlignment> AlignFrames(const MatchedPoses& matched,
   return a;
 }
 
-bool HandEyeConfig::IsValid(std::string* why) const {
+bool HandEyeOptions::IsValid(std::string* why) const {
   const auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -104,7 +104,7 @@ Result<Eigen::Isometry3d> SolveHandEye(const std::vector<Eigen::Isometry3d>& A,
   return X;
 }
 
-Result<HandEyeResult> CalibrateHandEye(const MatchedPoses& matched, const HandEyeConfig& config) {
+Result<HandEyeResult> CalibrateHandEye(const MatchedPoses& matched, const HandEyeOptions& config) {
   std::string why;
   if (!config.IsValid(&why)) return Invalid(why);
   const bool by_time = config.pair_step == 0;

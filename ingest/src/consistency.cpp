@@ -112,7 +112,7 @@ std::vector<ConsistencyPass> SplitPasses(const PoseTrajectory& poses, const Cons
 Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
                                                    const PoseTrajectory& poses,
                                                    std::vector<ConsistencyPass>& passes,
-                                                   const ScanPrepConfig& prep_config,
+                                                   const ScanPrepOptions& prep_config,
                                                    ScanPrepStats* stats) {
   std::vector<double> starts;
   for (const auto& p : passes) starts.push_back(p.t0_s);
@@ -141,7 +141,7 @@ Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
 Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
                                                                const PoseTrajectory& poses,
                                                                std::vector<ConsistencyPass>& passes,
-                                                               const ScanPrepConfig& prep) {
+                                                               const ScanPrepOptions& prep) {
   auto timed = TimedPointsByPass(log_path, poses, passes, prep);
   if (!timed) return timed.error();
   std::vector<std::vector<Eigen::Vector3f>> out;

@@ -197,7 +197,7 @@ Result<Sim3> Umeyama(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, b
   return s;
 }
 
-bool EvalConfig::IsValid(std::string* why) const {
+bool PoseErrorOptions::IsValid(std::string* why) const {
   const auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -231,7 +231,7 @@ ErrorStats ComputeStats(std::vector<double> e) {
   return s;
 }
 
-Result<Sim3> ComputeAlignment(const MatchedPoses& matched, const EvalConfig& config) {
+Result<Sim3> ComputeAlignment(const MatchedPoses& matched, const PoseErrorOptions& config) {
   if (config.align == Alignment::kNone) return Sim3{};
   // trajectory.align(n): Umeyama on the first n positions, estimate -> reference.
   const size_t n = config.n_to_align < 0
@@ -252,7 +252,7 @@ Eigen::Isometry3d ApplyAlignment(const Sim3& a, const Eigen::Isometry3d& T) {
   return out;
 }
 
-Result<EvalResult> ComputeApe(const MatchedPoses& matched, const EvalConfig& config) {
+Result<EvalResult> ComputeApe(const MatchedPoses& matched, const PoseErrorOptions& config) {
   std::string why;
   if (!config.IsValid(&why)) return Invalid(why);
   EvalResult r;
@@ -272,7 +272,7 @@ Result<EvalResult> ComputeApe(const MatchedPoses& matched, const EvalConfig& con
   return r;
 }
 
-Result<EvalResult> ComputeRpe(const MatchedPoses& matched, const EvalConfig& config) {
+Result<EvalResult> ComputeRpe(const MatchedPoses& matched, const PoseErrorOptions& config) {
   std::string why;
   if (!config.IsValid(&why)) return Invalid(why);
   EvalResult r;

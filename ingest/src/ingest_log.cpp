@@ -260,6 +260,8 @@ std::function<void(double)> PassProgress(const std::function<void(double)>& prog
 
 Result<IngestSummary> IngestLog(const IngestOptions& o,
                                 const std::function<void(double)>& progress) {
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "ingest options: " + why);
   IngestSummary out;
   // 1. The log's identity and its own pose records.
   proto::LogHeader header;

@@ -32,7 +32,7 @@ double Now() {
 
 }  // namespace
 
-std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
+std::string ParametersJson(const IngestOptions& o, const mapping::TsdfOptions& t, bool log_complete,
                            bool has_pose_records, uint64_t scans_from, uint64_t scans_to) {
   json j{{"log_complete", log_complete},
          // The log's scan records this version accounts for, [from, to) in the log's

@@ -20,7 +20,7 @@ namespace strata::ingest::detail {
 
 /// The JSON `parameters` of a version: the settings it was made with and the log's scan
 /// records it accounts for ([scans_from, scans_to), where an interrupted ingest resumes).
-std::string ParametersJson(const IngestOptions& o, const mapping::TsdfConfig& t, bool log_complete,
+std::string ParametersJson(const IngestOptions& o, const mapping::TsdfOptions& t, bool log_complete,
                            bool has_pose_records, uint64_t scans_from, uint64_t scans_to);
 
 /// What the ingest pass works with, owned by IngestLog.

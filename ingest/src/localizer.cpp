@@ -315,11 +315,8 @@ Result<LocalizationResult> LocalizeLog(const std::string& log_path, const Locali
                                        const std::function<void(double)>& progress) {
   using namespace localizer_detail;  // NOLINT(google-build-using-namespace): the steps
   const auto wall0 = std::chrono::steady_clock::now();
-  if (!(o.node_interval_s > 0 && o.node_interval_s <= 10) || !(o.mag_rate_hz > 0) ||
-      !(o.align_s >= 0))
-    return MakeError(
-        ErrorCode::kInvalidArgument,
-        "localizer options: node_interval_s in (0, 10], mag_rate_hz > 0, align_s >= 0");
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "localizer options: " + why);
   auto reader_r = LogReader::Open(log_path, {.skip_corrupt = o.skip_corrupt});
   if (!reader_r) return reader_r.error();
   LogReader& reader = **reader_r;

@@ -1,5 +1,5 @@
 /// @file options_valid.cpp
-/// @brief IsValid of strata::ingest's options structs, in the style of TsdfConfig's: one
+/// @brief IsValid of strata::ingest's options structs, in the style of TsdfOptions's: one
 /// rule a line, each written positively inside !( ) so that a NaN fails it. Where `strata`
 /// checks an option (CLI::Range, PositiveNumber, NonNegativeNumber in apps/cmd_*.cpp) the
 /// range here is the same, so a library caller (the server's ingest) is refused what the
@@ -65,7 +65,7 @@ bool LocalizerOptions::IsValid(std::string* why) const {
   return true;
 }
 
-bool ScanPrepConfig::IsValid(std::string* why) const {
+bool ScanPrepOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;

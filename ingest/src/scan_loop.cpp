@@ -60,7 +60,9 @@ Result<ScanLoopStats> ForEachScan(RecordSource& source, ScanPreparer& prep, cons
 
 Result<LogScansSummary> PrepareLogScans(const std::string& log_path, const PoseTrajectory& poses,
                                         const std::function<void(const PreparedScan&)>& on_scan,
-                                        const ScanPrepConfig& config, bool skip_corrupt) {
+                                        const ScanPrepOptions& config, bool skip_corrupt) {
+  if (std::string why; !config.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "scan prep config: " + why);
   auto source = OpenRecordSource(log_path, {.skip_corrupt = skip_corrupt});
   if (!source) return source.error();
   ScanPreparer prep((*source)->header(), config);

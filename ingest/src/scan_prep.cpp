@@ -14,7 +14,7 @@ void ScanPrepStats::Add(const ScanPrepStats& o) {
   quality_gate += o.quality_gate, no_pose += o.no_pose, no_extrinsic += o.no_extrinsic;
 }
 
-ScanPreparer::ScanPreparer(const proto::LogHeader& header, ScanPrepConfig config)
+ScanPreparer::ScanPreparer(const proto::LogHeader& header, ScanPrepOptions config)
     : config_(config), water_level_m_(header.site().water_level_m()) {
   for (const auto& e : header.extrinsics()) {
     const auto& t = e.t_body_sensor_m();

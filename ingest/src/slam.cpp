@@ -51,15 +51,8 @@ PassCloud Subsample(const TimedPoints& in, double voxel, const PoseTrajectory& p
 
 /// The options in range and a trajectory of at least one node spacing.
 Result<void> CheckInputs(const PoseTrajectory& poses, const SlamOptions& o) {
-  if (!(o.node_spacing_s > 0.05) || !(o.voxel_m > 0.01) || !(o.max_corr_dist_m > 0) ||
-      o.iterations < 1 || o.normal_neighbours < 5 || !(o.huber_m > 0) || !(o.point_sigma_m > 0) ||
-      !(o.odo_sigma_pos_m > 0) || !(o.odo_sigma_rot_rad > 0) ||
-      (o.estimate_boresight && !(o.boresight_sigma_rad > 0 && o.boresight_sigma_rad < 1)))
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "slam: node spacing > 0.05 s, voxel > 0.01 m, a positive correspondence "
-                     "distance, Huber threshold and sigmas, >= 1 iteration, >= 5 normal "
-                     "neighbours and (with the boresight) a boresight sigma in (0, 1) rad "
-                     "are needed");
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "slam options: " + why);
   if (poses.size() < 2 || poses.back_time() - poses.front_time() < o.node_spacing_s)
     return MakeError(ErrorCode::kInvalidArgument,
                      "slam: the trajectory is shorter than one node spacing");

@@ -29,7 +29,7 @@ Error GdalError(const std::string& what) {
 
 Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const std::string& crs,
                                const std::string& vertical_datum, const std::string& path,
-                               const DemConfig& config) {
+                               const DemOptions& config) {
   if (std::string why; !config.IsValid(&why))
     return MakeError(ErrorCode::kInvalidArgument, "dem config: " + why);
   static std::once_flag once;

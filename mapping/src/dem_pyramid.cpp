@@ -48,7 +48,7 @@ bool SampleSurface(const Heightmap& h, double x_m, double y_m, float& z_m, float
   return true;
 }
 
-Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config,
+Heightmap ProductSurface(const TsdfVolume& volume, const DemOptions& config,
                          const openvdb::CoordBBox* region) {
   Heightmap h = ExtractTopSurface(volume, config.min_weight, region);
   DropIsolatedCells(h);
@@ -96,7 +96,7 @@ namespace {
 /// The pixels of `tile` whose sample's four cells meet `cells` (all of them without),
 /// rendered from `h`.
 PixelRect RenderPixels(const Heightmap& h, const SiteFrame& frame, const openvdb::CoordBBox* cells,
-                       const DemConfig& config, DemTile& tile) {
+                       const DemOptions& config, DemTile& tile) {
   const int n = tile.size;
   PixelRect done;
   // The map-frame position of the tile's corners; inside a tile (tens of metres) the
@@ -138,7 +138,7 @@ PixelRect RenderPixels(const Heightmap& h, const SiteFrame& frame, const openvdb
 }  // namespace
 
 DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
-                   const DemConfig& config) {
+                   const DemOptions& config) {
   DemTile tile = DemTile::Empty(id, config.tile_px);
   if (h.nx == 0) return tile;
   RenderPixels(h, frame, nullptr, config, tile);
@@ -146,7 +146,7 @@ DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
 }
 
 PixelRect RenderTilePart(const Heightmap& h, const SiteFrame& frame,
-                         const openvdb::CoordBBox& cells, const DemConfig& config, DemTile& tile) {
+                         const openvdb::CoordBBox& cells, const DemOptions& config, DemTile& tile) {
   return RenderPixels(h, frame, &cells, config, tile);
 }
 
@@ -198,7 +198,7 @@ DemTile Downsample(const TileId& parent, const DemTile* const children[4], int n
 }
 
 std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,
-                                          const SiteTiling& tiling, const DemConfig& config) {
+                                          const SiteTiling& tiling, const DemOptions& config) {
   std::map<TileId, DemTile> out;
   const Heightmap h = ProductSurface(volume, config);
   const TileRange nat = tiling.RangeAt(tiling.native_zoom);

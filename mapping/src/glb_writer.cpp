@@ -55,7 +55,7 @@ void AppendU32(std::string& s, uint32_t v) {
 }
 
 /// The checks of EncodeMeshGlb's arguments, in order; the first that fails is the error.
-Result<void> CheckMesh(const MeshTile& mesh, const TileId& id, const MeshConfig& config) {
+Result<void> CheckMesh(const MeshTile& mesh, const TileId& id, const MeshOptions& config) {
   std::string why;
   if (!config.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, "mesh config: " + why);
   if (!IsValidTile(id) || !(id == mesh.id))
@@ -86,7 +86,7 @@ struct DracoPayload {
 
 /// 1. Draco mesh: positions (and normals) per point, faces of point indices; encoded with
 /// edgebreaker at the configured (or automatic) quantization into `d.encoded`.
-Result<void> EncodeDraco(const MeshTile& mesh, const MeshConfig& config, bool normals,
+Result<void> EncodeDraco(const MeshTile& mesh, const MeshOptions& config, bool normals,
                          DracoPayload& d) {
   draco::Mesh& dm = d.dm;
   dm.set_num_points(static_cast<uint32_t>(mesh.positions.size()));
@@ -226,7 +226,7 @@ std::string GlbBytes(const json& gltf, const draco::EncoderBuffer& encoded) {
 }  // namespace
 
 Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
-                                  const MeshConfig& config) {
+                                  const MeshOptions& config) {
   if (auto ok = CheckMesh(mesh, id, config); !ok) return ok.error();
   const bool normals = config.normals && !mesh.normals.empty();
   DracoPayload d;

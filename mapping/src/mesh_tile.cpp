@@ -88,7 +88,7 @@ openvdb::BoolGrid::Ptr SurfaceCells(const openvdb::BoolGrid& valid,
 
 /// Copies the active voxels of the index columns [lo, hi] (x and y; fine index space, all
 /// z) that lie on the stride lattice into a grid of voxel `stride * voxel`, and builds the
-/// surface mask from the well-observed ones (MeshConfig::min_weight).
+/// surface mask from the well-observed ones (MeshOptions::min_weight).
 Cutout Cut(const TsdfVolume& volume, int stride, const openvdb::Coord& lo, const openvdb::Coord& hi,
            float min_weight) {
   const double cell_m = volume.config().voxel_m * stride;
@@ -254,7 +254,7 @@ MeshTile StartTile(const SiteFrame& frame, const TileId& id, const MercatorRect&
 /// 1. The tile's footprint in the map frame (a near-square, slightly rotated by the
 /// meridian convergence), plus the margin, as sampling-lattice index columns [lo, hi].
 void FootprintColumns(const SiteFrame& frame, const MercatorRect& b, int stride, double cell_m,
-                      const MeshConfig& config, openvdb::Coord& lo, openvdb::Coord& hi) {
+                      const MeshOptions& config, openvdb::Coord& lo, openvdb::Coord& hi) {
   double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
   for (double u : {0.0, 0.5, 1.0}) {
     for (double v : {0.0, 0.5, 1.0}) {
@@ -373,7 +373,7 @@ void CompactVertices(const VertexWelder& weld, bool normals, MeshTile& tile) {
 
 }  // namespace
 
-bool MeshConfig::IsValid(std::string* why) const {
+bool MeshOptions::IsValid(std::string* why) const {
   const auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -390,7 +390,7 @@ bool MeshConfig::IsValid(std::string* why) const {
 }
 
 Result<MeshTile> ExtractMeshTile(const TsdfVolume& volume, const SiteFrame& frame, const TileId& id,
-                                 int native_zoom, const MeshConfig& config) {
+                                 int native_zoom, const MeshOptions& config) {
   std::string why;
   if (!config.IsValid(&why)) return MakeError(ErrorCode::kInvalidArgument, "mesh config: " + why);
   if (!IsValidTile(id))

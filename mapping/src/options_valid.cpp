@@ -1,6 +1,6 @@
 /// @file options_valid.cpp
-/// @brief IsValid of strata::mapping's product options (ProductConfig, DemConfig,
-/// VolumeOptions), in the style of TsdfConfig's: one rule a line, each written positively
+/// @brief IsValid of strata::mapping's product options (ProductOptions, DemOptions,
+/// VolumeOptions), in the style of TsdfOptions's: one rule a line, each written positively
 /// inside !( ) so that a NaN fails it.
 #include <cmath>
 #include <string>
@@ -12,7 +12,7 @@
 
 namespace strata::mapping {
 
-bool DemConfig::IsValid(std::string* why) const {
+bool DemOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -26,7 +26,7 @@ bool DemConfig::IsValid(std::string* why) const {
   return true;
 }
 
-bool ProductConfig::IsValid(std::string* why) const {
+bool ProductOptions::IsValid(std::string* why) const {
   auto fail = [&](const std::string& m) {
     if (why) *why = m;
     return false;

@@ -172,7 +172,7 @@ Result<bool> OfferRow(const Store& store, int64_t latest, const std::string& lay
 /// The GLB of each tile (empty where no surface), meshed in parallel.
 Result<std::vector<std::string>> MeshTiles(const TsdfVolume& volume, const SiteFrame& frame,
                                            const std::vector<TileId>& ids, int native,
-                                           const MeshConfig& config) {
+                                           const MeshOptions& config) {
   std::vector<std::string> glbs(ids.size());
   std::vector<std::optional<Error>> errors(ids.size());
   tbb::parallel_for(size_t{0}, ids.size(), [&](size_t i) {
@@ -208,7 +208,7 @@ Result<DemTile> DemTileOf(const TileRow& row) { return UnpackDemTile(row.id, row
 
 Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const ChangeSet& changes,
                                             const SiteFrame& frame, const Store& store,
-                                            const ProductConfig& config) {
+                                            const ProductOptions& config) {
   if (std::string why; !config.IsValid(&why))
     return MakeError(ErrorCode::kInvalidArgument, "product config: " + why);
   const double vs = volume.config().voxel_m;

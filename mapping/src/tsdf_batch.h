@@ -41,7 +41,7 @@ inline constexpr int kNoTile = std::numeric_limits<int>::min();
 /// one slot per point (in scan order) by MakeRays in tsdf_integrate.cpp, with the keys of
 /// the leaves their truncation bands need.
 struct Batch {
-  Batch(const std::vector<ScanView>& scans_in, const TsdfConfig& config, int tile_leaves,
+  Batch(const std::vector<ScanView>& scans_in, const TsdfOptions& config, int tile_leaves,
         std::vector<size_t>&& first_ray_in)
       : scans(scans_in),
         vs(config.voxel_m),

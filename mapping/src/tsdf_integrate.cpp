@@ -84,7 +84,7 @@ struct MarchThreads {
 
 /// The side of a tile in leaves: wider than the carve and truncation bands and the widest
 /// beam footprint of the batch reach.
-int TileLeaves(const std::vector<ScanView>& scans, const TsdfConfig& config) {
+int TileLeaves(const std::vector<ScanView>& scans, const TsdfOptions& config) {
   const double vs = config.voxel_m, trunc = config.truncation_m, band = config.carve_band_m;
   double max_radius = 0;
   for (const ScanView& scan : scans) {

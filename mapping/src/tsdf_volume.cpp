@@ -25,7 +25,7 @@ bool LeafLess(const openvdb::Coord& a, const openvdb::Coord& b) {
 
 }  // namespace
 
-bool TsdfConfig::IsValid(std::string* why) const {
+bool TsdfOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -50,7 +50,7 @@ void ChangeSet::Merge(const ChangeSet& o) {
   bbox.expand(o.bbox);
 }
 
-TsdfVolume::TsdfVolume(const TsdfConfig& config) : config_(config) {
+TsdfVolume::TsdfVolume(const TsdfOptions& config) : config_(config) {
   std::string why;
   if (!config.IsValid(&why)) throw std::invalid_argument("TSDF config: " + why);
   openvdb::initialize();

@@ -1,6 +1,6 @@
 /// @file options_valid.cpp
-/// @brief IsValid of strata::server's options (ServerOptions, ServiceConfig), in the style
-/// of TsdfConfig's: one rule a line, each written positively inside !( ). TicketOptions,
+/// @brief IsValid of strata::server's options (ServerOptions, ServiceOptions), in the style
+/// of TsdfOptions's: one rule a line, each written positively inside !( ). TicketOptions,
 /// of strata::server_core, is in options_valid_core.cpp.
 #include <chrono>
 #include <cstdint>
@@ -18,7 +18,7 @@ constexpr std::chrono::milliseconds kMaxDuration = std::chrono::hours(24);
 
 }  // namespace
 
-bool ServiceConfig::IsValid(std::string* why) const {
+bool ServiceOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;

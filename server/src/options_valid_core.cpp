@@ -1,6 +1,6 @@
 /// @file options_valid_core.cpp
 /// @brief IsValid of strata::server_core's options (TicketOptions), in the style of
-/// TsdfConfig's. A file of its own: strata::server_core is a library of its own (the fuzz
+/// TsdfOptions's. A file of its own: strata::server_core is a library of its own (the fuzz
 /// build has it without strata::server).
 #include <chrono>
 #include <string>

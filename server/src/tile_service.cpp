@@ -93,7 +93,7 @@ void DiffColour(float change_m, double scale_m, uint8_t rgba[4]) {
 
 struct TileService::Impl {
   std::string dir;
-  ServiceConfig config;
+  ServiceOptions config;
   mapping::SiteSettings site;
   std::string public_pem;
   std::unique_ptr<mapping::SiteFrame> frame;
@@ -224,7 +224,7 @@ size_t TileService::cache_entries() const { return impl_->cache.entries(); }
 TileService::~TileService() = default;
 
 Result<std::unique_ptr<TileService>> TileService::Open(const std::string& dir,
-                                                       const ServiceConfig& config) {
+                                                       const ServiceOptions& config) {
   if (std::string why; !config.IsValid(&why))
     return MakeError(ErrorCode::kInvalidArgument, "service config: " + why);
   auto impl = std::make_unique<Impl>(config.cache_bytes);

@@ -2,8 +2,8 @@
 
 namespace strata::sim {
 
-bool ScenarioConfig(const std::string& name, SimConfig& c) {
-  c = SimConfig{};
+bool ScenarioConfig(const std::string& name, SimOptions& c) {
+  c = SimOptions{};
   c.scenario = name;
   if (name == "small" || name == "excavation") {
     // A 40 m x 30 m pit, 10 m deep, one bench; about 2 minutes of lines.

@@ -1,6 +1,6 @@
 /// @file options_valid.cpp
-/// @brief IsValid of strata::sim's parameter structs (MotionParams, PitParams,
-/// WaterParams, SimConfig), in the style of TsdfConfig's: one rule a line, each written
+/// @brief IsValid of strata::sim's parameter structs (MotionOptions, PitOptions,
+/// WaterOptions, SimOptions), in the style of TsdfOptions's: one rule a line, each written
 /// positively inside !( ) so that a NaN fails it.
 #include <cmath>
 #include <string>
@@ -23,7 +23,7 @@ constexpr double kMaxGridCells = 1e8;
 
 }  // namespace
 
-bool MotionParams::IsValid(std::string* why) const {
+bool MotionOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -45,7 +45,7 @@ bool MotionParams::IsValid(std::string* why) const {
   return true;
 }
 
-bool PitParams::IsValid(std::string* why) const {
+bool PitOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -69,7 +69,7 @@ bool PitParams::IsValid(std::string* why) const {
   return true;
 }
 
-bool WaterParams::IsValid(std::string* why) const {
+bool WaterOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why) *why = m;
     return false;
@@ -90,7 +90,7 @@ bool WaterParams::IsValid(std::string* why) const {
   return true;
 }
 
-bool SimConfig::IsValid(std::string* why) const {
+bool SimOptions::IsValid(std::string* why) const {
   auto fail = [&](const std::string& m) {
     if (why) *why = m;
     return false;

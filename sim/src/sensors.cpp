@@ -227,7 +227,7 @@ bool UsblModel::Sample(double t, const Kinematics& k, const mapping::SiteFrame& 
   return true;
 }
 
-PressureModel::PressureModel(const PressureNoise& n, const WaterParams& w, const Mount& sensor,
+PressureModel::PressureModel(const PressureNoise& n, const WaterOptions& w, const Mount& sensor,
                              bool noiseless, uint64_t seed)
     : n_(n), w_(w), m_(sensor), noiseless_(noiseless), rng_(seed) {}
 

@@ -101,13 +101,13 @@ class UsblModel {
 
 class PressureModel {
  public:
-  PressureModel(const PressureNoise& n, const WaterParams& w, const Mount& sensor, bool noiseless,
+  PressureModel(const PressureNoise& n, const WaterOptions& w, const Mount& sensor, bool noiseless,
                 uint64_t seed);
   void Sample(const Kinematics& k, double water_level_m, proto::Pressure* out);
 
  private:
   PressureNoise n_;
-  WaterParams w_;
+  WaterOptions w_;
   Mount m_;
   bool noiseless_;
   std::mt19937_64 rng_;

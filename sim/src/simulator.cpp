@@ -20,7 +20,7 @@ using nlohmann::json;
 constexpr double kPitMarginM = 25;  // flat shore around the pit in the terrain grid
 constexpr double kGridCellM = 0.25;
 
-Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
+Result<Site> MakeSite(const SimOptions& c, const std::string& base_dir) {
   Site s;
   if (!base_dir.empty()) {
     const fs::path truth = fs::path(base_dir) / "truth";
@@ -60,7 +60,7 @@ Result<Site> MakeSite(const SimConfig& c, const std::string& base_dir) {
     s.terrain = std::move(*grid);
     s.terrain_source = "dem " + c.terrain_path;
   } else {
-    PitParams p;
+    PitOptions p;
     p.length_m = c.pit_length_m;
     p.width_m = c.pit_width_m;
     p.depth_m = c.pit_depth_m;
@@ -99,9 +99,11 @@ double DigTrench(Site& site, double t_first_end_s, json& site_json) {
 
 }  // namespace
 
-Result<SimSummary> Simulate(const SimConfig& c, const std::string& out_dir,
+Result<SimSummary> Simulate(const SimOptions& c, const std::string& out_dir,
                             const std::string& base_dir,
                             const std::function<void(double)>& progress) {
+  if (std::string why; !c.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "sim config: " + why);
   std::error_code ec;
   fs::create_directories(fs::path(out_dir) / "truth", ec);
   if (ec)

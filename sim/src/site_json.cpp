@@ -16,7 +16,7 @@ json MountJson(const Mount& m) {
       {"q_body_sensor_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
 }
 
-json ConfigJson(const SimConfig& c) {
+json ConfigJson(const SimOptions& c) {
   return {{"imu",
            {{"rate_hz", c.imu.rate_hz},
             {"gyro_arw_deg_per_sqrt_h", c.imu.gyro_arw_deg_per_sqrt_h},
@@ -68,7 +68,7 @@ json ConfigJson(const SimConfig& c) {
 
 }  // namespace
 
-json SiteJson(const SimConfig& c, const mapping::SiteFrame& frame, double water_level_m,
+json SiteJson(const SimOptions& c, const mapping::SiteFrame& frame, double water_level_m,
               const PitSize& pit, const TerrainGrid& terrain, const std::string& terrain_source) {
   json j;
   const auto& o = frame.origin();

@@ -16,7 +16,7 @@ struct PitSize {
 
 /// Origin, datum, CRS, frames, pit and terrain grid, true and believed extrinsics,
 /// every noise parameter, water and sound speed, the USBL transceiver.
-nlohmann::json SiteJson(const SimConfig& c, const mapping::SiteFrame& frame, double water_level_m,
+nlohmann::json SiteJson(const SimOptions& c, const mapping::SiteFrame& frame, double water_level_m,
                         const PitSize& pit, const TerrainGrid& terrain,
                         const std::string& terrain_source);
 

@@ -20,7 +20,7 @@ constexpr int kTickHz = 200;  // master clock = IMU rate; every sensor rate divi
 /// Ticks between samples of a sensor at `rate_hz` (rates must divide kTickHz).
 int Every(double rate_hz) { return std::max(1, static_cast<int>(std::lround(kTickHz / rate_hz))); }
 
-ingest::SoundSpeedProfile Ssp(const WaterParams& w, double offset_mps) {
+ingest::SoundSpeedProfile Ssp(const WaterOptions& w, double offset_mps) {
   return ingest::SoundSpeedProfile({0.0, w.ssp_knee_m},
                                    {w.ssp_surface_mps + offset_mps, w.ssp_deep_mps + offset_mps});
 }
@@ -37,8 +37,8 @@ void SetVec(proto::Vector3* v, const Eigen::Vector3d& x) {
   v->set_z(x.z());
 }
 
-proto::LogHeader MakeHeader(const SimConfig& c, const Site& site, const Mounts& believed, double t0,
-                            int survey) {
+proto::LogHeader MakeHeader(const SimOptions& c, const Site& site, const Mounts& believed,
+                            double t0, int survey) {
   proto::LogHeader h;
   h.set_vehicle_id("sim-" + c.vehicle);
   h.set_vehicle_type(c.vehicle);
@@ -88,13 +88,13 @@ struct SurveyPlan {
 
 /// Plans the survey starting at `t_start`: the pattern inset in the pit, the vehicle's
 /// motion (an hrov at depth, steadier), cut to `c.duration_s` if that is set.
-SurveyPlan PlanSurvey(const SimConfig& c, const Site& site, double t_start) {
+SurveyPlan PlanSurvey(const SimOptions& c, const Site& site, double t_start) {
   Mounts truth = TrueMounts(c.vehicle);
   Mounts believed = BelievedMounts(truth, c.misalign_deg, c.misalign_m);
   const bool hrov = c.vehicle == "hrov";
   const double x0 = -site.pit_length_m / 2 + c.survey_inset_x_m, x1 = -x0;
   const double y0 = -site.pit_width_m / 2 + c.survey_inset_y_m, y1 = -y0;
-  MotionParams mp;
+  MotionOptions mp;
   mp.surface_z_m = site.water_level_m;
   mp.speed_mps = c.speed_mps;
   mp.turn_radius_m = std::min(4.0, c.line_spacing_m / 2);
@@ -115,7 +115,7 @@ SurveyPlan PlanSurvey(const SimConfig& c, const Site& site, double t_start) {
 
 /// The GNSS outage (an asv's) into `r`: centred where the vehicle passes the middle of the
 /// middle line, found on a 0.5 s grid of the trajectory.
-void PlaceGnssOutage(const SimConfig& c, const SurveyPlan& plan, double t_start, SurveyResult& r) {
+void PlaceGnssOutage(const SimOptions& c, const SurveyPlan& plan, double t_start, SurveyResult& r) {
   const double x0 = plan.x0, x1 = plan.x1, y0 = plan.y0, y1 = plan.y1;
   const int lines = static_cast<int>(std::floor((y1 - y0) / c.line_spacing_m + 1e-9)) + 1;
   const Eigen::Vector2d mid(0.5 * (x0 + x1), y0 + (lines / 2) * c.line_spacing_m);
@@ -133,7 +133,7 @@ void PlaceGnssOutage(const SimConfig& c, const SurveyPlan& plan, double t_start,
 }
 
 /// The USBL outage (an hrov's) into `r` and [`off0`, `off1`): centred in the mission.
-void PlaceUsblOutage(const SimConfig& c, double t_start, SurveyResult& r, double& off0,
+void PlaceUsblOutage(const SimOptions& c, double t_start, SurveyResult& r, double& off0,
                      double& off1) {
   const double mid = 0.5 * (t_start + r.t1);
   off0 = mid - c.usbl_outage_s / 2;
@@ -144,7 +144,7 @@ void PlaceUsblOutage(const SimConfig& c, double t_start, SurveyResult& r, double
 
 /// The multibeam pings of the whole survey, computed first and in parallel (the costly
 /// part), each from its own random stream; `progress` runs 0 to 0.8 over them.
-std::vector<proto::MultibeamPing> SimulatePings(const SimConfig& c, const Site& site,
+std::vector<proto::MultibeamPing> SimulatePings(const SimOptions& c, const Site& site,
                                                 const SurveyPlan& plan, double t_start,
                                                 const ingest::SoundSpeedProfile& ssp_true,
                                                 uint64_t seed,
@@ -185,7 +185,7 @@ struct SurveySensors {
 
 /// The models, constructed in this order, on streams seed + 1 to seed + 5; the sensors
 /// the vehicle does not carry get an identity mount.
-SurveySensors MakeSensors(const SimConfig& c, const SurveyPlan& plan, uint64_t seed) {
+SurveySensors MakeSensors(const SimOptions& c, const SurveyPlan& plan, uint64_t seed) {
   const bool hrov = plan.hrov;
   const Mounts& truth = plan.truth;
   return SurveySensors{ImuModel(c.imu, c.water.gravity_mps2, c.noiseless, seed + 1),
@@ -217,7 +217,7 @@ struct SurveyLog {
 
 /// What the ticks of a survey's log share.
 struct SurveyTicks {
-  const SimConfig& c;
+  const SimOptions& c;
   const Site& site;
   const SurveyPlan& plan;
   double t_start;
@@ -244,7 +244,7 @@ void EmitSvp(SurveyTicks& s, double t) {
 /// The position sensors due at tick `n`: pressure, DVL and USBL (a fix lost, or in the
 /// outage, writes nothing) on an hrov; GNSS outside its outage on an asv.
 void EmitPositionSensors(SurveyTicks& s, int64_t n, double t, const Kinematics& k) {
-  const SimConfig& c = s.c;
+  const SimOptions& c = s.c;
   const Site& site = s.site;
   SurveySensors& m = s.sensors;
   SurveyLog& log = s.log;
@@ -287,7 +287,7 @@ void EmitSoundSpeed(SurveyTicks& s, double t, const Kinematics& k) {
 /// records due at the tick, in a fixed order; `progress` runs 0.8 to 1. Stops at the
 /// first write error.
 void WriteTicks(SurveyTicks& s, const std::function<void(double)>& progress) {
-  const SimConfig& c = s.c;
+  const SimOptions& c = s.c;
   const Trajectory& traj = s.plan.traj;
   const int64_t ticks = s.plan.ticks;
   const double t_start = s.t_start;
@@ -319,7 +319,7 @@ void WriteTicks(SurveyTicks& s, const std::function<void(double)>& progress) {
 
 /// One survey: plans it, places the outages, simulates the pings, then writes the log at
 /// `log_path` and the truth trajectory to `tum`.
-Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_start,
+Result<SurveyResult> RunSurvey(const SimOptions& c, const Site& site, double t_start,
                                const std::string& log_path, TumWriter& tum, int survey,
                                const std::function<void(double)>& progress) {
   const SurveyPlan plan = PlanSurvey(c, site, t_start);

@@ -34,7 +34,7 @@ struct SurveyResult {
 /// Simulates one survey of `site` starting at `t_start` (`survey` numbers its random
 /// streams and its log header), writing the log to `log_path` and the truth poses to
 /// `tum`; `progress` gets the fraction done, 0 to 1.
-Result<SurveyResult> RunSurvey(const SimConfig& c, const Site& site, double t_start,
+Result<SurveyResult> RunSurvey(const SimOptions& c, const Site& site, double t_start,
                                const std::string& log_path, TumWriter& tum, int survey,
                                const std::function<void(double)>& progress);
 

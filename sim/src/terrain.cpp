@@ -78,7 +78,7 @@ double SmoothStep(double t) {
 
 }  // namespace
 
-TerrainGrid MakePit(const PitParams& p, uint64_t seed) {
+TerrainGrid MakePit(const PitOptions& p, uint64_t seed) {
   const double sx = p.length_m + 2 * p.margin_m, sy = p.width_m + 2 * p.margin_m;
   const int nx = static_cast<int>(std::ceil(sx / p.cell_m)) + 1;
   const int ny = static_cast<int>(std::ceil(sy / p.cell_m)) + 1;

@@ -14,7 +14,7 @@ double Cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
 
 }  // namespace
 
-Trajectory::Trajectory(std::vector<Eigen::Vector2d> w, MotionParams motion, double t0_s)
+Trajectory::Trajectory(std::vector<Eigen::Vector2d> w, MotionOptions motion, double t0_s)
     : m_(motion), t0_(t0_s) {
   if (std::string why; !m_.IsValid(&why)) throw std::invalid_argument("motion params: " + why);
   if (w.size() < 2) throw std::invalid_argument("trajectory needs at least two waypoints");

@@ -46,7 +46,7 @@ std::vector<int64_t> IngestSecond(const std::string& store, const std::string& l
 std::string ThirdLog(const fs::path& root) {
   const fs::path dir = root / "sim3";
   if (!fs::exists(dir / "survey.slog")) {
-    sim::SimConfig c;
+    sim::SimOptions c;
     EXPECT_TRUE(sim::ScenarioConfig("small", c));
     c.seed = 3;
     auto s = sim::Simulate(c, dir.string());

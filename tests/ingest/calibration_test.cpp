@@ -11,7 +11,7 @@
 namespace {
 
 using strata::ingest::EvalTrajectory;
-using strata::ingest::HandEyeConfig;
+using strata::ingest::HandEyeOptions;
 using strata::ingest::MatchedPoses;
 
 constexpr double kDeg = M_PI / 180.0;
@@ -63,7 +63,7 @@ const Eigen::Isometry3d kX = Transform(2, -3, 90, {0.5, -0.2, 1.1});  // T_refbo
 TEST(Calibration, HandEyeRecoversTheMountingExactly) {
   const auto m = Target(Reference(), kM, kX);
   ASSERT_EQ(m.size(), 600u);
-  for (const HandEyeConfig config : {HandEyeConfig{}, HandEyeConfig{1.0, 7, 5.0}}) {
+  for (const HandEyeOptions config : {HandEyeOptions{}, HandEyeOptions{1.0, 7, 5.0}}) {
     const auto he = strata::ingest::CalibrateHandEye(m, config);
     ASSERT_TRUE(he.ok()) << he.error().message;
     EXPECT_GT(he->pairs, 100u);
@@ -105,7 +105,7 @@ TEST(Calibration, YawOnlyMotionLeavesTheMountingUnobservable) {
   ASSERT_FALSE(he.ok());
   EXPECT_NE(he.error().message.find("one axis"), std::string::npos) << he.error().message;
   // Still moving too little to turn: no pairs.
-  HandEyeConfig still;
+  HandEyeOptions still;
   still.min_rotation_deg = 60;
   EXPECT_FALSE(strata::ingest::CalibrateHandEye(Target(Reference(), kM, kX), still).ok());
 }

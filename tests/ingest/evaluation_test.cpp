@@ -14,8 +14,8 @@ namespace {
 
 using strata::ingest::Alignment;
 using strata::ingest::DeltaUnit;
-using strata::ingest::EvalConfig;
 using strata::ingest::EvalTrajectory;
+using strata::ingest::PoseErrorOptions;
 using strata::ingest::PoseRelation;
 
 const std::string kData = std::string(STRATA_SOURCE_DIR) + "/../shared/data/trajectories/";
@@ -59,7 +59,7 @@ TEST(Evaluation, ApeOfFreiburgXyzMatchesEvo) {
        {std::pair{"se3", Alignment::kSe3}, std::pair{"sim3", Alignment::kSim3},
         std::pair{"none", Alignment::kNone}}) {
     SCOPED_TRACE(name);
-    EvalConfig config;
+    PoseErrorOptions config;
     config.align = align;
     const auto r = strata::ingest::ComputeApe(*matched, config);
     ASSERT_TRUE(r.ok()) << r.error().message;
@@ -112,7 +112,7 @@ TEST(Evaluation, ApeOfATrajectoryAgainstItselfIsZero) {
   for (const auto align : {Alignment::kNone, Alignment::kSe3, Alignment::kSim3}) {
     for (const auto rel : {PoseRelation::kTranslation, PoseRelation::kRotation,
                            PoseRelation::kRotationAngleDeg, PoseRelation::kFull}) {
-      EvalConfig config;
+      PoseErrorOptions config;
       config.align = align;
       config.relation = rel;
       const auto r = strata::ingest::ComputeApe(*m, config);
@@ -131,7 +131,7 @@ TEST(Evaluation, ApeSeesAConstantOffsetAndAlignmentRemovesIt) {
   for (auto& T : est.T_map_body) T = offset * T;
   const auto m = strata::ingest::Associate(ref, est);
   ASSERT_TRUE(m.ok());
-  EvalConfig config;
+  PoseErrorOptions config;
   config.relation = PoseRelation::kRotationAngleDeg;
   auto r = strata::ingest::ComputeApe(*m, config);
   ASSERT_TRUE(r.ok());
@@ -157,7 +157,7 @@ TEST(Evaluation, RpeOfATrajectoryWithAConstantOffsetIsZero) {
   for (const auto rel :
        {PoseRelation::kTranslation, PoseRelation::kRotationAngleDeg, PoseRelation::kFull}) {
     for (const bool all_pairs : {false, true}) {
-      EvalConfig config;
+      PoseErrorOptions config;
       config.relation = rel;
       config.all_pairs = all_pairs;
       config.delta = 5;
@@ -178,7 +178,7 @@ TEST(Evaluation, RpeOfATrajectoryWithAConstantOffsetIsZero) {
   for (auto& T : drift.T_map_body) T.translation() *= 1.1;
   const auto md = strata::ingest::Associate(ref, drift);
   ASSERT_TRUE(md.ok());
-  const auto r = strata::ingest::ComputeRpe(*md, EvalConfig{});
+  const auto r = strata::ingest::ComputeRpe(*md, PoseErrorOptions{});
   ASSERT_TRUE(r.ok());
   EXPECT_GT(r->stats.mean, 1e-3);
 }
@@ -193,7 +193,7 @@ TEST(Evaluation, RpePairsByPathAreEvos) {
   }
   const auto m = strata::ingest::Associate(tr, tr);
   ASSERT_TRUE(m.ok());
-  EvalConfig config;
+  PoseErrorOptions config;
   config.delta_unit = DeltaUnit::kMetres;
   config.delta = 2.0;
   auto r = strata::ingest::ComputeRpe(*m, config);

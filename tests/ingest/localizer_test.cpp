@@ -240,7 +240,7 @@ class HrovMission : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     for (const auto& [name, outage] : {std::pair{"hrov", 0.0}, std::pair{"hrov-outage", 60.0}}) {
-      sim::SimConfig c;
+      sim::SimOptions c;
       ASSERT_TRUE(sim::ScenarioConfig("hrov", c));
       c.duration_s = 240;
       c.usbl_outage_s = outage;

@@ -56,7 +56,7 @@ TEST(OptionsValid, DefaultsAreValid) {
   ExpectValid(IcpOptions{});
   ExpectValid(MapRegistrationOptions{});
   ExpectValid(ConsistencyOptions{});
-  ExpectValid(ScanPrepConfig{});
+  ExpectValid(ScanPrepOptions{});
   // The paths have no default: with them, the rest of the defaults (also registering).
   ExpectValid(Ingest());
   IngestOptions reg = Ingest();
@@ -195,8 +195,8 @@ TEST(OptionsValid, ConsistencyOptions) {
   EXPECT_NE(r.error().message.find("max_range_m"), std::string::npos) << r.error().message;
 }
 
-TEST(OptionsValid, ScanPrepConfig) {
-  ScanPrepConfig o;
+TEST(OptionsValid, ScanPrepOptions) {
+  ScanPrepOptions o;
   o.min_range_m = kNaN;
   EXPECT_REFUSED(o, "min_range_m");
   o = {};

@@ -104,7 +104,7 @@ TEST(Registration, TooFewPairsIsAnError) {
 
 TEST(Registration, AKnownRigidOffsetBetweenTwoPassesIsRecovered) {
   const fs::path dir = fs::temp_directory_path() / ("strata-reg-" + std::to_string(::getpid()));
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("small", c));
   ASSERT_TRUE(sim::Simulate(c, dir.string()).ok());
   const auto truth = *PoseTrajectory::ReadTum((dir / "truth/trajectory.tum").string());

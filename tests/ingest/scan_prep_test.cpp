@@ -25,7 +25,7 @@ struct Residuals {
 Residuals RunAndCompare(const std::string& name, bool noiseless, bool image, double duration) {
   const fs::path dir =
       fs::temp_directory_path() / ("strata-prep-" + std::to_string(getpid())) / name;
-  sim::SimConfig c;
+  sim::SimOptions c;
   EXPECT_TRUE(sim::ScenarioConfig("small", c));
   c.noiseless = noiseless;
   c.duration_s = duration;

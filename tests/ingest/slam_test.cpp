@@ -118,7 +118,7 @@ TEST_F(SlamSim, AMountMisalignmentIsEstimatedAndTheTrajectoryStays) {
   // The same survey with the multibeam's mounting in the header wrong by 0.5 degrees
   // (sim::BelievedMounts: about the axis (1, 0.5, 0.25)), processed with the true poses.
   const fs::path mis = dir_ / "misaligned";
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("small", c));
   c.misalign_deg = 0.5;
   ASSERT_TRUE(sim::Simulate(c, mis.string()).ok());

@@ -18,7 +18,7 @@ class SmallSurvey : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = std::filesystem::temp_directory_path() /
            ("strata-small-survey-" + std::to_string(::getpid()));
-    sim::SimConfig c;
+    sim::SimOptions c;
     ASSERT_TRUE(sim::ScenarioConfig("small", c));
     ASSERT_TRUE(sim::Simulate(c, dir_.string()).ok());
   }

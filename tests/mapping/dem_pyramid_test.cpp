@@ -104,7 +104,7 @@ TEST(DemPyramid, RePaintingTheChangedCellsOfATileEqualsRenderingItWhole) {
   v.IntegrateRays(views);
   v.IntegrateRays(views);
   const SiteFrame frame({40.7, -8.1, 0.0});
-  const DemConfig config;
+  const DemOptions config;
   const Heightmap whole_h = ProductSurface(v, config);
   double mx = 0, my = 0;
   LonLatToMercator(-8.1, 40.7, mx, my);

@@ -109,7 +109,7 @@ struct MeshTileTest : ::testing::Test {
     hi.head<2>() += Eigen::Vector2d(2, 2);
     return {lo, hi};
   }
-  MeshTile Extract(const TsdfVolume& v, const TileId& id, const MeshConfig& c = {}) const {
+  MeshTile Extract(const TsdfVolume& v, const TileId& id, const MeshOptions& c = {}) const {
     auto r = ExtractMeshTile(v, frame, id, native, c);
     EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
     return r.ok() ? std::move(r).value() : MeshTile{};
@@ -259,7 +259,7 @@ TEST_F(MeshTileTest, LowWeightVoxelsCarryNoSurface) {
   // The hole's rim is made of well-observed cells only: on the plane.
   for (size_t i = 0; i < masked.positions.size(); ++i)
     ASSERT_LT(std::abs(PlaneSdf(MapOf(masked, i))), kVoxel / 10);
-  MeshConfig permissive;
+  MeshOptions permissive;
   permissive.min_weight = 0.4f;
   EXPECT_GT(count_inside(Extract(v, child[0], permissive)), 1000);  // the test can fail
 }
@@ -283,7 +283,7 @@ TEST_F(MeshTileTest, CoarseLevelsSampleTheTsdfAndBadRequestsFail) {
   ASSERT_TRUE(far.ok());
   EXPECT_TRUE(far->empty());
   EXPECT_FALSE(ExtractMeshTile(v, frame, {3, 9, 0}, native).ok());  // invalid tile
-  MeshConfig bad;
+  MeshOptions bad;
   bad.margin_voxels = 1;
   auto r_bad = ExtractMeshTile(v, frame, child[0], native, bad);
   ASSERT_FALSE(r_bad.ok());
@@ -419,7 +419,7 @@ TEST_F(MeshTileTest, GlbHoldsTheDracoMeshAndTheFrame) {
   EXPECT_EQ(j["asset"]["extras"], x);
 
   // Without normals: POSITION only.
-  MeshConfig no_normals;
+  MeshOptions no_normals;
   no_normals.normals = false;
   auto plain = EncodeMeshGlb(t, child[0], no_normals);
   ASSERT_TRUE(plain.ok());

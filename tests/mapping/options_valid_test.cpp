@@ -1,4 +1,4 @@
-// IsValid of the product options (ProductConfig, DemConfig, VolumeOptions): the defaults
+// IsValid of the product options (ProductOptions, DemOptions, VolumeOptions): the defaults
 // pass, a bad value (a NaN where a double is checked) is refused naming its field, and the
 // library's entry points refuse what IsValid refuses.
 #include <gtest/gtest.h>
@@ -38,16 +38,16 @@ void ExpectValid(const T& o) {
 }
 
 TEST(OptionsValid, DefaultsAreValid) {
-  ExpectValid(ProductConfig{});
-  ExpectValid(DemConfig{});
+  ExpectValid(ProductOptions{});
+  ExpectValid(DemOptions{});
   ExpectValid(VolumeOptions{});
-  DemConfig big;
+  DemOptions big;
   big.tile_px = 512;  // strata export tiles --tile-size 512
   ExpectValid(big);
 }
 
-TEST(OptionsValid, DemConfig) {
-  DemConfig o;
+TEST(OptionsValid, DemOptions) {
+  DemOptions o;
   o.tile_px = 300;  // strata export tiles --tile-size: 256 or 512
   EXPECT_REFUSED(o, "tile_px must be 256 or 512");
   o = {};
@@ -66,8 +66,8 @@ TEST(OptionsValid, DemConfig) {
   EXPECT_NE(r.error().message.find("sounding_sigma_m"), std::string::npos) << r.error().message;
 }
 
-TEST(OptionsValid, ProductConfig) {
-  ProductConfig o;
+TEST(OptionsValid, ProductOptions) {
+  ProductOptions o;
   o.margin_cells = 4;  // less than the surface filters reach
   EXPECT_REFUSED(o, "margin_cells");
   o = {};

@@ -25,7 +25,7 @@ fs::path Dir(const std::string& name) {
 }
 
 TEST(TsdfSim, SmallSurveySurfaceMatchesTheTruth) {
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("small", c));
   ASSERT_TRUE(sim::Simulate(c, Dir("small").string()).ok());
   auto truth = ingest::PoseTrajectory::ReadTum((Dir("small") / "truth/trajectory.tum").string());
@@ -70,7 +70,7 @@ TEST(TsdfSim, SmallSurveySurfaceMatchesTheTruth) {
 }
 
 TEST(TsdfSim, DigShowsItsFullDepthAfterOneSurvey) {
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("excavation", c));
   ASSERT_TRUE(sim::Simulate(c, Dir("dig").string()).ok());
   auto traj = ingest::PoseTrajectory::ReadTum((Dir("dig") / "truth/trajectory.tum").string());

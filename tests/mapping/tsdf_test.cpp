@@ -111,7 +111,7 @@ TEST(Tsdf, StepSurfaceIsExtractedAtBothLevels) {
 // threshold of w_max.
 TEST(Tsdf, WeightsCapAtWMax) {
   for (const auto& [w_max, w_ray] : {std::pair{10.0f, 1.0f}, std::pair{0.7f, 0.37f}}) {
-    TsdfConfig c;
+    TsdfOptions c;
     c.w_max = w_max;
     TsdfVolume v(c);
     const Eigen::Vector3d o(0, 0, 3);
@@ -129,7 +129,7 @@ TEST(Tsdf, WeightsCapAtWMax) {
 // and written back (the store's round trip) is the same bits.
 TEST(Tsdf, WeightCodesHoldWMaxAndRoundTripThroughLeaves) {
   for (float w_max : {0.3f, 1.0f, 10.0f, 64.0f, 1000.0f}) {
-    TsdfConfig c;
+    TsdfOptions c;
     c.w_max = w_max;
     TsdfVolume v(c);
     int e = 0;

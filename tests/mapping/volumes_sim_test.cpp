@@ -27,7 +27,7 @@ namespace fs = std::filesystem;
 
 TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
   const fs::path dir = fs::temp_directory_path() / ("strata-vol-" + std::to_string(getpid()));
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("excavation", c));
   auto sum = sim::Simulate(c, dir.string());
   ASSERT_TRUE(sum.ok());
@@ -88,7 +88,7 @@ TEST(VolumesSim, ExcavatedVolumeMatchesTheTruth) {
 
 TEST(DemSim, ExportedCogMatchesTheTrueTerrain) {
   const fs::path dir = fs::temp_directory_path() / ("strata-cog-" + std::to_string(getpid()));
-  sim::SimConfig c;
+  sim::SimOptions c;
   ASSERT_TRUE(sim::ScenarioConfig("small", c));
   ASSERT_TRUE(sim::Simulate(c, dir.string()).ok());
   auto traj = ingest::PoseTrajectory::ReadTum((dir / "truth/trajectory.tum").string());

@@ -228,7 +228,7 @@ class LiveServer : public ::testing::Test {
     root_ = fs::temp_directory_path() / ("strata-live-" + std::to_string(::getpid()));
     fs::remove_all(root_);
     const auto t0 = std::chrono::steady_clock::now();
-    sim::SimConfig c;
+    sim::SimOptions c;
     ASSERT_TRUE(sim::ScenarioConfig("small", c));
     auto s = sim::Simulate(c, (root_ / "sim").string());
     ASSERT_TRUE(s.ok()) << s.error().message;
@@ -262,7 +262,7 @@ class LiveServer : public ::testing::Test {
   static std::string SecondLog() {
     const fs::path dir = root_ / "sim2";
     if (!fs::exists(dir / "survey.slog")) {
-      sim::SimConfig c;
+      sim::SimOptions c;
       EXPECT_TRUE(sim::ScenarioConfig("small", c));
       c.seed = 2;
       auto s = sim::Simulate(c, dir.string());

@@ -1,4 +1,4 @@
-// IsValid of the server's options (ServerOptions, ServiceConfig, TicketOptions): the
+// IsValid of the server's options (ServerOptions, ServiceOptions, TicketOptions): the
 // defaults pass, a bad value is refused naming its field, and Server::Start and
 // TileService::Open refuse what IsValid refuses before they open the store.
 #include <gtest/gtest.h>
@@ -43,7 +43,7 @@ ServerOptions WithStore(const std::string& store = "store") {
 }
 
 TEST(OptionsValid, DefaultsAreValid) {
-  ExpectValid(ServiceConfig{});
+  ExpectValid(ServiceOptions{});
   ExpectValid(TicketOptions{});
   ExpectValid(WithStore());  // store_dir has no default
   EXPECT_FALSE(ServerOptions{}.IsValid(nullptr));
@@ -88,8 +88,8 @@ TEST(OptionsValid, ServerOptions) {
   EXPECT_NE(s.error().message.find("max_connections"), std::string::npos) << s.error().message;
 }
 
-TEST(OptionsValid, ServiceConfig) {
-  ServiceConfig o;
+TEST(OptionsValid, ServiceOptions) {
+  ServiceOptions o;
   o.store_handles = 0;
   EXPECT_REFUSED(o, "store_handles");
   o = {};

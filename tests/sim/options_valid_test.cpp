@@ -1,5 +1,5 @@
-// IsValid of the simulator's parameters (MotionParams, PitParams, WaterParams,
-// SimConfig): the defaults and every scenario pass, a bad value (a NaN where a double is
+// IsValid of the simulator's parameters (MotionOptions, PitOptions, WaterOptions,
+// SimOptions): the defaults and every scenario pass, a bad value (a NaN where a double is
 // checked) is refused naming its field, and Trajectory refuses bad motion.
 #include <gtest/gtest.h>
 
@@ -39,20 +39,20 @@ void ExpectValid(const T& o) {
 }
 
 TEST(OptionsValid, DefaultsAndScenariosAreValid) {
-  ExpectValid(MotionParams{});
-  ExpectValid(PitParams{});
-  ExpectValid(WaterParams{});
-  ExpectValid(SimConfig{});
+  ExpectValid(MotionOptions{});
+  ExpectValid(PitOptions{});
+  ExpectValid(WaterOptions{});
+  ExpectValid(SimOptions{});
   for (const char* name : {"small", "bejanca", "hrov", "excavation"}) {
-    SimConfig c;
+    SimOptions c;
     ASSERT_TRUE(ScenarioConfig(name, c)) << name;
     std::string why;
     EXPECT_TRUE(c.IsValid(&why)) << name << ": " << why;
   }
 }
 
-TEST(OptionsValid, MotionParams) {
-  MotionParams o;
+TEST(OptionsValid, MotionOptions) {
+  MotionOptions o;
   o.speed_mps = 0;
   EXPECT_REFUSED(o, "speed_mps");
   o = {};
@@ -72,8 +72,8 @@ TEST(OptionsValid, MotionParams) {
   }
 }
 
-TEST(OptionsValid, PitParams) {
-  PitParams o;
+TEST(OptionsValid, PitOptions) {
+  PitOptions o;
   o.depth_m = 0;  // each bench face would be 0 m high
   EXPECT_REFUSED(o, "depth_m");
   o = {};
@@ -89,8 +89,8 @@ TEST(OptionsValid, PitParams) {
   EXPECT_REFUSED(o, "benches");
 }
 
-TEST(OptionsValid, WaterParams) {
-  WaterParams o;
+TEST(OptionsValid, WaterOptions) {
+  WaterOptions o;
   o.density_kgpm3 = kNaN;
   EXPECT_REFUSED(o, "density_kgpm3");
   o = {};
@@ -104,8 +104,8 @@ TEST(OptionsValid, WaterParams) {
   EXPECT_REFUSED(o, "gravity_mps2");
 }
 
-TEST(OptionsValid, SimConfig) {
-  SimConfig o;
+TEST(OptionsValid, SimOptions) {
+  SimOptions o;
   o.duration_s = -1;  // strata simulate --duration: >= 0
   EXPECT_REFUSED(o, "duration_s");
   o.duration_s = kNaN;

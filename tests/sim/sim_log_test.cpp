@@ -63,7 +63,7 @@ class SimRun : public ::testing::Test {
   }
   static SimSummary Run(const std::string& scenario, const std::string& name, double duration,
                         bool noiseless, uint64_t seed = 1) {
-    SimConfig c;
+    SimOptions c;
     EXPECT_TRUE(ScenarioConfig(scenario, c));
     c.duration_s = duration;
     c.noiseless = noiseless;
@@ -260,7 +260,7 @@ TEST_F(SimRun, ExcavatedVolumeEqualsTheTerrainDifference) {
 
 TEST_F(SimRun, BaseSiteIsSurveyedAgainWithItsDigs) {
   Run("excavation", "base", 10, false);
-  SimConfig c;
+  SimOptions c;
   ASSERT_TRUE(ScenarioConfig("small", c));
   c.duration_s = 10;
   c.origin_lat_deg = 10.0;  // ignored: the base's origin wins

@@ -136,7 +136,7 @@ TEST(Terrain, RealDemBecomesAPitOfTheRequestedRelief) {
 }
 
 TEST(Terrain, PitHasItsDepthAndExcavationVolumeIsExact) {
-  PitParams p;
+  PitOptions p;
   p.length_m = 40;
   p.width_m = 30;
   p.depth_m = 10;
@@ -161,7 +161,7 @@ TEST(Terrain, PitHasItsDepthAndExcavationVolumeIsExact) {
 }
 
 TEST(Trajectory, ConstantSpeedOnLinesAndArcs) {
-  MotionParams m;
+  MotionOptions m;
   m.roll_amp_rad = m.pitch_amp_rad = m.yaw_amp_rad = m.heave_amp_m = 0;
   m.speed_mps = 1.5;
   const Trajectory traj(LawnmowerWaypoints(-20, 20, -10, 10, 5, 1, 5), m, 100.0);

@@ -70,35 +70,12 @@ Result<void> WriteFileAtomically(const fs::path& path, std::string_view bytes) {
   return {};
 }
 
+/// The options checked (FetchOptions::IsValid), and the format: the one asked for, else the
+/// layer's default (png for dem, glb for mesh).
 Result<void> Validate(const FetchOptions& o, std::string* format) {
-  auto bad = [](const std::string& m) { return MakeError(ErrorCode::kInvalidArgument, m); };
-  if (o.out_dir.empty()) return bad("--out is required");
-  if (o.layer == "dem") {
-    *format = o.format.empty() ? "png" : o.format;
-    if (*format != "png" && *format != "tif" && *format != "f32")
-      return bad("--format for dem must be png, tif or f32, not '" + *format + "'");
-    if (o.encoding != "terrarium" && o.encoding != "mapbox")
-      return bad("--encoding must be terrarium or mapbox, not '" + o.encoding + "'");
-  } else if (o.layer == "mesh") {
-    *format = o.format.empty() ? "glb" : o.format;
-    if (*format != "glb") return bad("--format for mesh must be glb, not '" + *format + "'");
-  } else {
-    return bad("--layer must be dem or mesh, not '" + o.layer + "'");
-  }
-  if (o.bbox) {
-    const auto& b = *o.bbox;
-    for (double d : b)
-      if (!std::isfinite(d)) return bad("--bbox has a non-finite number");
-    if (b[0] < -180 || b[2] > 180 || b[0] >= b[2] || b[1] < -90 || b[3] > 90 || b[1] >= b[3])
-      return bad("--bbox must be west,south,east,north with west < east, south < north");
-  }
-  if (o.version != "latest") {
-    int64_t v = 0;
-    const auto [end, ec] =
-        std::from_chars(o.version.data(), o.version.data() + o.version.size(), v);
-    if (ec != std::errc() || end != o.version.data() + o.version.size() || v < 1)
-      return bad("--version must be latest or a version id, not '" + o.version + "'");
-  }
+  if (std::string why; !o.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "fetch options: " + why);
+  *format = !o.format.empty() ? o.format : o.layer == "dem" ? "png" : "glb";
   return {};
 }
 

@@ -1,6 +1,6 @@
 /// @file options_valid.cpp
 /// @brief IsValid of strata::client's options (ClientOptions, FetchOptions,
-/// WatchOptions), in the style of TsdfConfig's: one rule a line, each written positively
+/// WatchOptions), in the style of TsdfOptions's: one rule a line, each written positively
 /// inside !( ) so that a NaN fails it.
 #include <algorithm>
 #include <charconv>

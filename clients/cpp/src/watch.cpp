@@ -349,6 +349,10 @@ void Watcher::Stop() {
 }
 
 Result<void> Watcher::Run(const std::function<void(const WatchEvent&)>& on_event) {
+  if (std::string why; !watch_.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "watch options: " + why);
+  if (std::string why; !options_.IsValid(&why))
+    return MakeError(ErrorCode::kInvalidArgument, "client options: " + why);
   auto session = std::make_shared<Session>();
   {
     std::lock_guard lock(mu_);

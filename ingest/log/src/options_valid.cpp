@@ -1,5 +1,5 @@
 /// @file options_valid.cpp
-/// @brief IsValid of strata::log's options (LogReaderOptions), in the style of TsdfConfig's.
+/// @brief IsValid of strata::log's options (LogReaderOptions), in the style of TsdfOptions's.
 #include "strata/ingest/log_reader.h"
 
 namespace strata::ingest {

@@ -36,7 +36,7 @@ Result<FrameAlignment> AlignFrames(
     const Eigen::Isometry3d& T_refbody_targetbody = Eigen::Isometry3d::Identity());
 
 /// Which relative motions feed the hand-eye calibration; every field has a default.
-struct HandEyeConfig {
+struct HandEyeOptions {
   double pair_dt_s = 1.0;  ///< each pose is paired with the first pose this much later
   size_t pair_step = 0;    ///< if > 0, pair poses this many apart instead (needed without times)
   double min_rotation_deg = 5.0;  ///< pairs whose reference motion rotates less are skipped
@@ -63,7 +63,7 @@ Result<Eigen::Isometry3d> SolveHandEye(const std::vector<Eigen::Isometry3d>& A,
 
 /// Hand-eye calibration of matched poses (`matched.T_est` holds the target): motion pairs
 /// chosen by `config`, then SolveHandEye.
-Result<HandEyeResult> CalibrateHandEye(const MatchedPoses& matched, const HandEyeConfig& config);
+Result<HandEyeResult> CalibrateHandEye(const MatchedPoses& matched, const HandEyeOptions& config);
 
 /// Roll, pitch, yaw (aerospace ZYX: R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation, radians.
 Eigen::Vector3d RollPitchYawRad(const Eigen::Matrix3d& R);

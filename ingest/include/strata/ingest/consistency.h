@@ -36,7 +36,7 @@ struct ConsistencyOptions {
   double min_pass_length_m = 10;
   int min_points = 4;      ///< per pass and cell
   double max_slope = 1.0;  ///< rise over run; steeper cells are left out
-  ScanPrepConfig prep;
+  ScanPrepOptions prep;
   /// False with a reason naming the field ("prep: ..." for its own) if out of range.
   bool IsValid(std::string* why) const;
 };
@@ -72,7 +72,7 @@ std::vector<ConsistencyPass> SplitPasses(const PoseTrajectory& poses,
 Result<std::vector<std::vector<Eigen::Vector3f>>> PointsByPass(const std::string& log_path,
                                                                const PoseTrajectory& poses,
                                                                std::vector<ConsistencyPass>& passes,
-                                                               const ScanPrepConfig& prep = {});
+                                                               const ScanPrepOptions& prep = {});
 
 /// PointsByPass's soundings with the time of the scan each came from.
 struct TimedPoints {
@@ -87,7 +87,7 @@ struct TimedPoints {
 Result<std::vector<TimedPoints>> TimedPointsByPass(const std::string& log_path,
                                                    const PoseTrajectory& poses,
                                                    std::vector<ConsistencyPass>& passes,
-                                                   const ScanPrepConfig& prep = {},
+                                                   const ScanPrepOptions& prep = {},
                                                    ScanPrepStats* stats = nullptr);
 
 /// Steps 2-4 for the scans of the log at `log_path` along `poses`. Errors: the log's

@@ -84,7 +84,7 @@ enum class PoseRelation {
 enum class DeltaUnit { kFrames, kMetres };
 
 /// Evaluation settings; every field has evo's default.
-struct EvalConfig {
+struct PoseErrorOptions {
   double max_diff_s = 0.01;  ///< association window
   Alignment align = Alignment::kNone;
   int n_to_align = -1;  ///< align on the first N matched poses; -1: all
@@ -117,17 +117,17 @@ struct EvalResult {
 
 /// The alignment of the estimate to the reference that `config` asks for: Umeyama on the
 /// first `n_to_align` matched positions (est -> ref); identity for kNone.
-Result<Sim3> ComputeAlignment(const MatchedPoses& matched, const EvalConfig& config);
+Result<Sim3> ComputeAlignment(const MatchedPoses& matched, const PoseErrorOptions& config);
 
 /// `T` moved by `a` as evo's trajectory.align does: scale the position, then [R t] * pose.
 Eigen::Isometry3d ApplyAlignment(const Sim3& a, const Eigen::Isometry3d& T);
 
 /// APE of matched poses (evo metrics.APE after trajectory.align).
-Result<EvalResult> ComputeApe(const MatchedPoses& matched, const EvalConfig& config);
+Result<EvalResult> ComputeApe(const MatchedPoses& matched, const PoseErrorOptions& config);
 
 /// RPE of matched poses (evo metrics.RPE): E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) over pairs
 /// (i, j) chosen on the estimate. Errors (kInvalidArgument): no pair for `delta`.
-Result<EvalResult> ComputeRpe(const MatchedPoses& matched, const EvalConfig& config);
+Result<EvalResult> ComputeRpe(const MatchedPoses& matched, const PoseErrorOptions& config);
 
 /// The rotation angle of `R` in [0, pi], radians.
 double RotationAngleRad(const Eigen::Matrix3d& R);

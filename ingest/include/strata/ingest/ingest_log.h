@@ -32,7 +32,7 @@ struct IngestOptions {
   float weight = 1.0f;         ///< per-sensor weight factor of this log's sonar
   bool beam_model = false;     ///< cone of each ping's beam width instead of one ray per beam
   bool skip_corrupt = false;
-  ScanPrepConfig prep;
+  ScanPrepOptions prep;
   /// Align each window of scans to the store's map before integrating it, and correct the
   /// poses by it (map_registration.h). The prior is the localization's covariance:
   /// the localizer's own, else the sidecar beside --poses (TRAJ.cov.jsonl), else

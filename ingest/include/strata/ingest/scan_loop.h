@@ -80,7 +80,7 @@ struct LogScansSummary {
 /// log order. Errors: the log's (kIo, kCorrupt, ...).
 Result<LogScansSummary> PrepareLogScans(const std::string& log_path, const PoseTrajectory& poses,
                                         const std::function<void(const PreparedScan&)>& on_scan,
-                                        const ScanPrepConfig& config = {},
+                                        const ScanPrepOptions& config = {},
                                         bool skip_corrupt = false);
 
 /// The size of the file at `path` in bytes, 0 if it has none (a FIFO, a device).

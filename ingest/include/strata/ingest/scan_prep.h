@@ -22,7 +22,7 @@
 namespace strata::ingest {
 
 /// Gates; every field has a default.
-struct ScanPrepConfig {
+struct ScanPrepOptions {
   double min_range_m = 0.5;
   double max_range_m = 100.0;
   double max_abs_across_deg = 75.0;  ///< beams further out than this are dropped
@@ -63,7 +63,7 @@ struct ScanPrepStats {
 class ScanPreparer {
  public:
   /// Reads the extrinsics and the site's water level from `header`.
-  ScanPreparer(const proto::LogHeader& header, ScanPrepConfig config = {});
+  ScanPreparer(const proto::LogHeader& header, ScanPrepOptions config = {});
 
   /// Takes a sound speed profile record into use for later pings (depth below the surface).
   /// Errors (kInvalidArgument) name the bad sample; the previous profile stays in use.
@@ -85,7 +85,7 @@ class ScanPreparer {
   void PrepareMultibeam(const proto::MultibeamPing& ping, const Eigen::Vector3d& origin,
                         const Eigen::Quaterniond& q_map_sonar, PreparedScan& out);
 
-  ScanPrepConfig config_;
+  ScanPrepOptions config_;
   double water_level_m_ = 0;
   std::map<std::string, Mount> mounts_;
   SoundSpeedProfile ssp_;

@@ -98,7 +98,7 @@ struct SlamReport {
   double max_correction_pos_m = 0, max_correction_rot_rad = 0;
   bool boresight_estimated = false;
   /// The mounting correction found (body frame rotation vector); the consistency after
-  /// is evaluated with it (ScanPrepConfig::boresight_rad).
+  /// is evaluated with it (ScanPrepOptions::boresight_rad).
   Eigen::Vector3d boresight_rad = Eigen::Vector3d::Zero();
   bool consistency_evaluated = false;
   ConsistencyReport consistency_before, consistency_after;

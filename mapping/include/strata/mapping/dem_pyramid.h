@@ -9,16 +9,16 @@
 #include <string>
 #include <vector>
 
+#include "strata/core/tiles.h"
 #include "strata/mapping/dem_tile.h"
 #include "strata/mapping/heightmap.h"
 #include "strata/mapping/site_frame.h"
-#include "strata/core/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 
 namespace strata::mapping {
 
-struct DemConfig {
+struct DemOptions {
   int tile_px = 256;
   /// TSDF voxels below this weight are not surface. One ping's hit is weight 1, and a
   /// survey at 2 m/s leaves many columns hit once: isolated returns are dropped by their
@@ -47,7 +47,7 @@ SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, doub
 /// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
 /// one-cell gaps filled (heightmap.h). With `region`, only its columns (index space);
 /// cells more than 5 from the region's edge are as they are in the whole surface.
-Heightmap ProductSurface(const TsdfVolume& volume, const DemConfig& config = {},
+Heightmap ProductSurface(const TsdfVolume& volume, const DemOptions& config = {},
                          const openvdb::CoordBBox* region = nullptr);
 
 /// The surface at a map-frame point: bilinear between the observed cells of the four
@@ -67,20 +67,20 @@ struct DemExport {
 /// Errors: kInvalidArgument (CRS), kIo / kInternal (GDAL).
 Result<DemExport> ExportDemCog(const Heightmap& h, const SiteFrame& frame, const std::string& crs,
                                const std::string& vertical_datum, const std::string& path,
-                               const DemConfig& config = {});
+                               const DemOptions& config = {});
 
 /// Samples a native-zoom tile from a heightmap: each pixel centre is taken to the map
 /// frame and interpolated bilinearly between the four surrounding cells that are
 /// observed (nearest observed one if fewer; unobserved if none within one cell).
 DemTile RenderTile(const Heightmap& h, const SiteFrame& frame, const TileId& id,
-                   const DemConfig& config = {});
+                   const DemOptions& config = {});
 
 /// Re-renders, as RenderTile would, the pixels of `tile` whose bilinear sample touches a
 /// map-frame cell (voxel column) inside `cells`; the other pixels are left as they are.
 /// `h` must be exact one cell around `cells` (an incremental update's surface: the
 /// changed columns plus the margin their change reaches). Returns the pixels re-made.
 PixelRect RenderTilePart(const Heightmap& h, const SiteFrame& frame,
-                         const openvdb::CoordBBox& cells, const DemConfig& config, DemTile& tile);
+                         const openvdb::CoordBBox& cells, const DemOptions& config, DemTile& tile);
 
 /// A parent tile from its four children (nullptr = absent): each parent cell is the mean
 /// of the observed cells of its 2 x 2 children cells; counts add; sigma is that of the
@@ -97,6 +97,6 @@ PixelRect DownsampleInto(const DemTile& child, int quadrant, const PixelRect& ch
 
 /// Every tile of the site's pyramid that has at least one observed cell.
 std::map<TileId, DemTile> BuildDemPyramid(const TsdfVolume& volume, const SiteFrame& frame,
-                                          const SiteTiling& tiling, const DemConfig& config = {});
+                                          const SiteTiling& tiling, const DemOptions& config = {});
 
 }  // namespace strata::mapping

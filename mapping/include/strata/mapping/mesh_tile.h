@@ -18,15 +18,15 @@
 #include <string>
 #include <vector>
 
-#include "strata/mapping/site_frame.h"
 #include "strata/core/tiles.h"
+#include "strata/mapping/site_frame.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 
 namespace strata::mapping {
 
 /// Mesh tile settings. Levels: a tile of zoom z is k = native_zoom - z levels below native.
-struct MeshConfig {
+struct MeshOptions {
   /// Surface mask: surface is made from well-observed voxels only (active, weight >=
   /// min_weight, |sdf| < truncation): every vertex's cell and the four cells around every
   /// meshed edge consist of them. Without it the back of the truncation band and its edges
@@ -80,9 +80,9 @@ struct MeshTile {
 /// An empty tile is an empty MeshTile, not an error. Thread-safe for concurrent calls
 /// while no integration runs.
 /// Errors: kInvalidArgument (invalid tile or config), kUnsupported (k too large for the
-/// volume's truncation, see MeshConfig::full_res_levels).
+/// volume's truncation, see MeshOptions::full_res_levels).
 Result<MeshTile> ExtractMeshTile(const TsdfVolume& volume, const SiteFrame& frame, const TileId& id,
-                                 int native_zoom, const MeshConfig& config = {});
+                                 int native_zoom, const MeshOptions& config = {});
 
 /// GLB 2.0 bytes of a mesh tile: one node, one mesh, one triangle primitive with POSITION
 /// (and NORMAL), Draco-compressed (KHR_draco_mesh_compression, used and required). The
@@ -94,6 +94,6 @@ Result<MeshTile> ExtractMeshTile(const TsdfVolume& volume, const SiteFrame& fram
 /// Errors: kInvalidArgument (invalid tile or not mesh.id, empty mesh: serve 204, bad
 /// indices, positions or normals, invalid config), kInternal (Draco).
 Result<std::string> EncodeMeshGlb(const MeshTile& mesh, const TileId& id,
-                                  const MeshConfig& config = {});
+                                  const MeshOptions& config = {});
 
 }  // namespace strata::mapping

@@ -16,15 +16,15 @@
 
 namespace strata::mapping {
 
-struct ProductConfig {
-  DemConfig dem;
+struct ProductOptions {
+  DemOptions dem;
   /// Cells beyond a changed leaf whose surface may change with it: DropIsolatedCells'
   /// window (2), FillSmallHoles' passes (2) and the bilinear sample (1).
   int margin_cells = 6;
   /// Mesh tiles (layer "mesh", GLB) at this many zooms from the native one down (the
   /// near field of a 3D view; lower zooms are DEM only). 0 = none.
   int mesh_levels = 2;
-  MeshConfig mesh;
+  MeshOptions mesh;
   /// False with a reason naming the field ("dem: ...", "mesh: ...") if out of range.
   bool IsValid(std::string* why) const;
 };
@@ -45,7 +45,7 @@ DemZooms DemZoomsOf(const SiteFrame& frame, double voxel_m, const TileRange* nat
 /// from schema 1) gets the whole pyramid. Errors: the store's.
 Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const ChangeSet& changes,
                                             const SiteFrame& frame, const Store& store,
-                                            const ProductConfig& config = {});
+                                            const ProductOptions& config = {});
 
 /// The tile's cells from a "dem" row (PackDemTile). Errors: kCorrupt.
 Result<DemTile> DemTileOf(const TileRow& row);

@@ -27,7 +27,7 @@ struct SiteSettings {
   std::string vertical_datum;
   double water_level_m = 0;
   std::string projected_crs;
-  TsdfConfig tsdf;
+  TsdfOptions tsdf;
   int checkpoint_every = 10;  ///< a full checkpoint every N versions
 };
 

@@ -47,7 +47,7 @@ using WeightTree = openvdb::tree::Tree4<uint16_t, 5, 4, 3>::Type;
 using WeightGrid = openvdb::Grid<WeightTree>;
 
 /// Volume settings (store settings; defaults for sonar).
-struct TsdfConfig {
+struct TsdfOptions {
   double voxel_m = 0.10;
   double truncation_m = 0.50;
   float w_max = 64.0f;
@@ -96,7 +96,7 @@ struct IntegrationStats {
 class TsdfVolume {
  public:
   /// @throw std::invalid_argument if `config` is invalid.
-  explicit TsdfVolume(const TsdfConfig& config = {});
+  explicit TsdfVolume(const TsdfOptions& config = {});
 
   /// Every point of every scan is a ray from its scan's origin (ray model), or, for a
   /// scan with a beam width, a cone (beam model): sub-rays at the measured range fill the
@@ -109,7 +109,7 @@ class TsdfVolume {
   /// The changes since the last call (then cleared).
   ChangeSet TakeChanges();
 
-  const TsdfConfig& config() const { return config_; }
+  const TsdfOptions& config() const { return config_; }
   openvdb::FloatGrid::ConstPtr sdf() const { return sdf_; }
   /// Weight codes; WeightOf gives the weight of one.
   WeightGrid::ConstPtr weight() const { return weight_; }
@@ -140,7 +140,7 @@ class TsdfVolume {
   uint64_t MemoryBytes() const;
 
  private:
-  TsdfConfig config_;
+  TsdfOptions config_;
   float weight_step_ = 0, inv_weight_step_ = 0, max_weight_code_ = 0;
   openvdb::FloatGrid::Ptr sdf_;
   WeightGrid::Ptr weight_;

@@ -31,7 +31,7 @@ struct Blob {
   std::string etag;  ///< quoted, strong: "\"<hex>\""
 };
 
-struct ServiceConfig {
+struct ServiceOptions {
   size_t cache_bytes = size_t{256} << 20;  ///< tile bytes, decoded rows and row lookups
   int store_handles = 4;                   ///< read-only store connections
   size_t diff_cache_entries = 8;           ///< reconstructed version pairs for /api/v1/diff
@@ -67,7 +67,7 @@ class TileService {
  public:
   /// Opens `store_dir` read-only. Errors: the store's (kNotFound if there is none).
   static Result<std::unique_ptr<TileService>> Open(const std::string& store_dir,
-                                                   const ServiceConfig& config = {});
+                                                   const ServiceOptions& config = {});
   ~TileService();
 
   const mapping::SiteSettings& site() const;
@@ -105,7 +105,7 @@ class TileService {
   Result<DiffReport> Diff(int64_t from, int64_t to) const;
   /// The hash chain, tile hashes and signatures (verify.h).
   mapping::VerifyReport Verify() const;
-  /// The tile cache's size as counted against ServiceConfig::cache_bytes, and its entries.
+  /// The tile cache's size as counted against ServiceOptions::cache_bytes, and its entries.
   size_t cache_bytes() const;
   size_t cache_entries() const;
 

@@ -74,7 +74,7 @@ struct GnssNoise {
 };
 
 /// Water and sound.
-struct WaterParams {
+struct WaterOptions {
   double density_kgpm3 = 1000;  ///< a flooded pit is fresh water
   double atmosphere_pa = 101325;
   double gravity_mps2 = 9.80;  ///< local gravity at the site (40.7 N)
@@ -86,7 +86,7 @@ struct WaterParams {
 };
 
 /// Everything the simulator needs; `Scenario(name)` fills it.
-struct SimConfig {
+struct SimOptions {
   std::string scenario = "small";
   uint64_t seed = 1;
   double start_time_s = 1.7e9;  ///< UTC epoch of the first record
@@ -116,7 +116,7 @@ struct SimConfig {
   DvlNoise dvl;
   PressureNoise pressure;
   GnssNoise gnss;
-  WaterParams water;
+  WaterOptions water;
   bool noiseless = false;  ///< all sensor noise, biases and failures off (tests)
   /// False with a reason naming the field ("water: ..." for its own) if out of range.
   bool IsValid(std::string* why) const;
@@ -124,6 +124,6 @@ struct SimConfig {
 
 /// The named scenario's configuration ("small", "bejanca", "hrov", "excavation").
 /// @return false if the name is unknown.
-bool ScenarioConfig(const std::string& name, SimConfig& out);
+bool ScenarioConfig(const std::string& name, SimOptions& out);
 
 }  // namespace strata::sim

@@ -29,7 +29,7 @@ struct SimSummary {
 /// Runs `config` into `out_dir` (created). `base_dir`: an earlier run whose site (origin,
 /// terrain as changed by its digs) is reused. `progress` gets a fraction in [0, 1].
 /// Errors: kIo (files), kInvalidArgument (bad terrain, base or parameters).
-Result<SimSummary> Simulate(const SimConfig& config, const std::string& out_dir,
+Result<SimSummary> Simulate(const SimOptions& config, const std::string& out_dir,
                             const std::string& base_dir = "",
                             const std::function<void(double)>& progress = nullptr);
 

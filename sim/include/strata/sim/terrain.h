@@ -43,7 +43,7 @@ class TerrainGrid {
 };
 
 /// A submerged open-pit mine (all lengths in metres).
-struct PitParams {
+struct PitOptions {
   double length_m = 125;          ///< along x (east)
   double width_m = 90;            ///< along y (north)
   double depth_m = 27;            ///< deepest floor below the rim
@@ -61,7 +61,7 @@ struct PitParams {
 
 /// The parametric pit: rounded-rectangle benches with steep faces, a ramp down the
 /// north-east side, rough floor (value noise over 4 octaves), boulders. Deterministic.
-TerrainGrid MakePit(const PitParams& p, uint64_t seed);
+TerrainGrid MakePit(const PitOptions& p, uint64_t seed);
 
 /// Resamples a DEM GeoTIFF (any CRS with a geotransform; nodata honoured) into a
 /// `size_x` x `size_y` m site grid centred on the DEM, scaling heights so the relief

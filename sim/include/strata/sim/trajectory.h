@@ -18,7 +18,7 @@ struct Kinematics {
 };
 
 /// Motion parameters (a flat struct with defaults).
-struct MotionParams {
+struct MotionOptions {
   double speed_mps = 1.2;
   double turn_radius_m = 4.0;  ///< fillet radius at waypoints (limited by segment lengths)
   double surface_z_m = 0.0;    ///< water surface elevation in map ENU
@@ -39,7 +39,7 @@ struct MotionParams {
 class Trajectory {
  public:
   /// `waypoints_xy`: ENU (x east, y north), at least two, consecutive points distinct.
-  Trajectory(std::vector<Eigen::Vector2d> waypoints_xy, MotionParams motion, double t0_s);
+  Trajectory(std::vector<Eigen::Vector2d> waypoints_xy, MotionOptions motion, double t0_s);
 
   double start_time() const { return t0_; }
   double end_time() const { return t0_ + duration_; }
@@ -69,7 +69,7 @@ class Trajectory {
   void PathAt(double s, Eigen::Vector2d& xy, double& heading_rad) const;
 
   std::vector<Segment> segments_;
-  MotionParams m_;
+  MotionOptions m_;
   double t0_ = 0, duration_ = 0, length_ = 0;
 };
 
