@@ -8,6 +8,7 @@
 #include "commands.h"
 #include "progress.h"
 #include "strata/mapping/dem_pyramid.h"
+#include "strata/mapping/diff_products.h"
 #include "strata/mapping/store.h"
 #include "strata/mapping/volumes.h"
 
@@ -22,15 +23,6 @@ struct ExportTilesOptions {
   int tile_px = 256;
 };
 
-/// The site's tiling: the map-frame extent of the volume's active voxels.
-mapping::SiteTiling TilingOf(const mapping::TsdfVolume& volume, const mapping::SiteFrame& frame,
-                             int tile_px) {
-  const openvdb::CoordBBox b = volume.sdf()->evalActiveVoxelBoundingBox();
-  const double vs = volume.config().voxel_m;
-  return mapping::MakeSiteTiling(frame, (b.min().x() - 0.5) * vs, (b.min().y() - 0.5) * vs,
-                                 (b.max().x() + 0.5) * vs, (b.max().y() + 0.5) * vs, vs, tile_px);
-}
-
 void RunExportTiles(const ExportTilesOptions& o) {
   auto store = Unwrap(mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kRead));
   const auto versions = Unwrap(store->Versions());
@@ -41,7 +33,7 @@ void RunExportTiles(const ExportTilesOptions& o) {
   if (volume.ActiveVoxels() == 0) throw DataError("version " + std::to_string(v) + " is empty");
   const auto& s = store->site();
   const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
-  const mapping::SiteTiling tiling = TilingOf(volume, frame, o.tile_px);
+  const mapping::SiteTiling tiling = mapping::TilingOfVolume(volume, frame, o.tile_px);
   mapping::DemConfig config;
   config.tile_px = o.tile_px;
   const auto tiles = mapping::BuildDemPyramid(volume, frame, tiling, config);
@@ -113,17 +105,10 @@ void RunDiff(const DiffOptions& o) {
   const mapping::SiteFrame frame({s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m});
   std::vector<mapping::Polygon> polygons;
   if (!o.polygon.empty()) polygons = Unwrap(mapping::ReadGeoJsonPolygons(o.polygon, frame));
-  mapping::Heightmap h[2];
-  const int64_t ids[2] = {o.from, o.to};
-  for (int k = 0; k < 2; ++k) {
-    mapping::TsdfVolume volume(s.tsdf);
-    Unwrap(store->Reconstruct(ids[k], volume));
-    h[k] = mapping::ProductSurface(volume);
-  }
   mapping::VolumeOptions vo;
   vo.lod_sigmas = o.lod_sigmas;
   if (!polygons.empty()) vo.polygons = &polygons;
-  const mapping::VolumeReport r = mapping::ComputeVolumes(h[0], h[1], vo);
+  const mapping::VolumeReport r = Unwrap(mapping::DiffVolumes(*store, o.from, o.to, vo));
   if (o.json) {
     const nlohmann::json j = {{"from", o.from},
                               {"to", o.to},

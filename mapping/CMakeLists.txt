@@ -20,6 +20,7 @@ add_library(strata_mapping STATIC
   src/dem_tile.cpp
   src/dem_pyramid.cpp
   src/volumes.cpp
+  src/diff_products.cpp
   src/dem_export.cpp
   src/mesh_tile.cpp
   src/glb_writer.cpp)

@@ -77,6 +77,13 @@ SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0, double y0, double x
   return t;
 }
 
+SiteTiling TilingOfVolume(const TsdfVolume& volume, const SiteFrame& frame, int tile_px) {
+  const openvdb::CoordBBox b = volume.sdf()->evalActiveVoxelBoundingBox();
+  const double vs = volume.config().voxel_m;
+  return MakeSiteTiling(frame, (b.min().x() - 0.5) * vs, (b.min().y() - 0.5) * vs,
+                        (b.max().x() + 0.5) * vs, (b.max().y() + 0.5) * vs, vs, tile_px);
+}
+
 void PixelRect::Expand(int c, int r) {
   if (empty()) {
     *this = {c, r, c, r};

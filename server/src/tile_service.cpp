@@ -2,13 +2,12 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cmath>
 #include <condition_variable>
 #include <map>
-#include <set>
 
 #include "lru_cache.h"
 #include "strata/mapping/dem_pyramid.h"
+#include "strata/mapping/diff_products.h"
 #include "strata/mapping/products.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/site_frame.h"
@@ -70,25 +69,6 @@ bool LayerBounds::Inside(const TileId& t) const {
   if (!any || t.z < 0) return false;
   const MercatorRect b = TileBounds(t);
   return b.x0 < mercator.x1 && b.x1 > mercator.x0 && b.y0 < mercator.y1 && b.y1 > mercator.y0;
-}
-
-void DiffColour(float change_m, double scale_m, uint8_t rgba[4]) {
-  if (std::isnan(change_m) || std::abs(change_m) < 0.05) {
-    rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0;
-    return;
-  }
-  const double a = std::min(1.0, std::abs(change_m) / scale_m);
-  // Light (255, 220, 220) to dark (160, 0, 0) red for cut; the same ramp in blue for fill.
-  const auto mix = [&](double light, double dark) {
-    return static_cast<uint8_t>(std::lround(light + (dark - light) * a));
-  };
-  const uint8_t strong = mix(255, 160), weak = mix(220, 0);
-  if (change_m < 0) {
-    rgba[0] = strong, rgba[1] = weak, rgba[2] = weak;
-  } else {
-    rgba[0] = weak, rgba[1] = weak, rgba[2] = strong;
-  }
-  rgba[3] = 255;
 }
 
 struct TileService::Impl {
@@ -375,24 +355,9 @@ Result<std::optional<Blob>> TileService::DiffTile(const TileId& id, DiffFormat f
   if (!a) return a.error();
   auto b = impl_->DemCells(id, to);
   if (!b) return b.error();
-  const int n = *a ? (*a)->size : *b ? (*b)->size : 256;
-  std::vector<float> dz(static_cast<size_t>(n) * n, NAN);
-  if (*a && *b && (*a)->size == (*b)->size) {
-    for (size_t k = 0; k < dz.size(); ++k) dz[k] = (*b)->z_m[k] - (*a)->z_m[k];
-  }
-  std::string bytes;
-  if (format == DiffFormat::kF32) {
-    mapping::DemTile t = mapping::DemTile::Empty(id, n);
-    t.z_m = dz;
-    bytes = mapping::EncodeDemF32(t);
-  } else {
-    std::vector<uint8_t> rgba(dz.size() * 4);
-    for (size_t k = 0; k < dz.size(); ++k) DiffColour(dz[k], 2.0, &rgba[4 * k]);
-    auto png = mapping::EncodePng(rgba, n, n, 4);
-    if (!png) return png.error();
-    bytes = std::move(*png);
-  }
-  Blob blob = MakeBlob(std::move(bytes), media, tag);
+  auto bytes = mapping::EncodeDiffTile(id, a->get(), b->get(), format);
+  if (!bytes) return bytes.error();
+  Blob blob = MakeBlob(std::move(*bytes), media, tag);
   impl_->cache.Put(key, blob.data);
   return std::optional<Blob>(std::move(blob));
 }
@@ -405,32 +370,14 @@ Result<DiffReport> TileService::Diff(int64_t from, int64_t to) const {
     auto it = impl_->diffs.find({from, to});
     if (it != impl_->diffs.end()) return it->second;
   }
-  DiffReport r;
-  r.from = from;
-  r.to = to;
-  mapping::Heightmap h[2];
-  const int64_t ids[2] = {from, to};
-  for (int k = 0; k < 2; ++k) {
-    mapping::TsdfVolume volume(impl_->site.tsdf);
-    auto ok = impl_->WithStore([&](mapping::Store& s) { return s.Reconstruct(ids[k], volume); });
-    if (!ok) return ok.error();
-    h[k] = mapping::ProductSurface(volume);
-  }
-  r.volumes = mapping::ComputeVolumes(h[0], h[1]);
-  // The native DEM tiles written by the versions between them.
-  const LayerBounds b = Bounds("dem");
-  std::set<TileId> changed;
-  for (int64_t v = std::min(from, to) + 1; v <= std::max(from, to); ++v) {
-    auto rows = Changes(v);
-    if (!rows) return rows.error();
-    for (const auto& row : *rows)
-      if (row.row.layer == "dem" && row.row.id.z == b.native_zoom) changed.insert(row.row.id);
-  }
-  r.changed_native.assign(changed.begin(), changed.end());
+  const int native_zoom = Bounds("dem").native_zoom;
+  auto r = impl_->WithStore(
+      [&](mapping::Store& s) { return mapping::DiffVersions(s, from, to, native_zoom); });
+  if (!r) return r.error();
   std::lock_guard lock(impl_->diff_mu);
   if (impl_->diffs.size() >= impl_->config.diff_cache_entries)
     impl_->diffs.erase(impl_->diffs.begin());
-  impl_->diffs[{from, to}] = r;
+  impl_->diffs[{from, to}] = *r;
   return r;
 }
 

@@ -9,10 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "strata/core/tiles.h"
 #include "strata/mapping/dem_tile.h"
 #include "strata/mapping/heightmap.h"
 #include "strata/mapping/site_frame.h"
-#include "strata/core/tiles.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 
@@ -41,6 +41,11 @@ struct SiteTiling {
 /// The tiling of a site whose map-frame (ENU) extent is [x0, x1] x [y0, y1] metres.
 SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, double x1_m,
                           double y1_m, double voxel_m, int tile_px = 256);
+
+/// The tiling of a version's map: MakeSiteTiling over the map-frame extent of the cell
+/// edges around the volume's active voxels (a walk of the whole tree), with its voxel
+/// size. `volume` must have an active voxel.
+SiteTiling TilingOfVolume(const TsdfVolume& volume, const SiteFrame& frame, int tile_px = 256);
 
 /// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
 /// one-cell gaps filled (heightmap.h). With `region`, only its columns (index space);

@@ -17,6 +17,7 @@
 
 #include "strata/core/tiles.h"
 #include "strata/mapping/dem_tile.h"
+#include "strata/mapping/diff_products.h"
 #include "strata/mapping/store.h"
 #include "strata/mapping/verify.h"
 #include "strata/mapping/volumes.h"
@@ -52,14 +53,10 @@ struct LayerBounds {
 };
 
 enum class DemFormat { kPng, kGeoTiff, kF32 };
-enum class DiffFormat { kPng, kF32 };
-
-/// The cut/fill report of two versions (volumes.h) and the tiles that differ.
-struct DiffReport {
-  int64_t from = 0, to = 0;
-  mapping::VolumeReport volumes;
-  std::vector<TileId> changed_native;  ///< native-zoom DEM tiles that differ
-};
+/// The diff products are mapping's (diff_products.h); these are the names server code uses.
+using DiffFormat = mapping::DiffFormat;
+using DiffReport = mapping::DiffReport;
+using mapping::DiffColour;
 
 class TileService {
  public:
@@ -94,12 +91,13 @@ class TileService {
   /// A mesh tile (GLB) as of `version`; nullopt where there is none, and at once (no
   /// look-up) outside the mesh footprint and zooms.
   Result<std::optional<Blob>> MeshTile(const TileId& id, int64_t version) const;
-  /// Height change from `from` to `to` in a DEM tile: float32 (to - from, NaN where not
-  /// observed in both) or a colour PNG (DiffColour). nullopt outside the bounds.
+  /// Height change from `from` to `to` in a DEM tile (mapping::EncodeDiffTile): float32
+  /// (to - from, NaN where not observed in both) or a colour PNG (DiffColour), cached by
+  /// the two rows' hashes. nullopt outside the bounds.
   Result<std::optional<Blob>> DiffTile(const TileId& id, DiffFormat format, int64_t from,
                                        int64_t to) const;
-  /// Cut/fill over the site between two versions (both reconstructed; the last few pairs
-  /// are cached). Errors: kNotFound, the store's.
+  /// Cut/fill over the site between two versions (mapping::DiffVersions: both
+  /// reconstructed; the last few pairs are cached). Errors: kNotFound, the store's.
   Result<DiffReport> Diff(int64_t from, int64_t to) const;
   /// The hash chain, tile hashes and signatures (verify.h).
   mapping::VerifyReport Verify() const;
@@ -112,10 +110,5 @@ class TileService {
   explicit TileService(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
-
-/// The diff PNG legend: RGBA; transparent where not observed in both versions or where
-/// |change| < 0.05 m; lowered (cut) from light to dark red, raised (fill) from light to
-/// dark blue, linearly in |change| up to `scale_m` (2 m), saturated beyond.
-void DiffColour(float change_m, double scale_m, uint8_t rgba[4]);
 
 }  // namespace strata::server
