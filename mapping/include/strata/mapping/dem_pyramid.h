@@ -44,6 +44,11 @@ struct SiteTiling {
 SiteTiling MakeSiteTiling(const SiteFrame& frame, double x0_m, double y0_m, double x1_m,
                           double y1_m, double voxel_m, int tile_px = 256);
 
+/// The tiling of a version's map: MakeSiteTiling over the map-frame extent of the cell
+/// edges around the volume's active voxels (a walk of the whole tree), with its voxel
+/// size. `volume` must have an active voxel.
+SiteTiling TilingOfVolume(const TsdfVolume& volume, const SiteFrame& frame, int tile_px = 256);
+
 /// The surface products use: the TSDF's top surface (min_weight), isolated cells dropped,
 /// one-cell gaps filled (heightmap.h). With `region`, only its columns (index space);
 /// cells more than 5 from the region's edge are as they are in the whole surface.
