@@ -1,7 +1,5 @@
 // `strata export soundings`: the georeferenced soundings `strata ingest` integrates, as x y z
 // in the site's projected CRS, for other gridding tools (bench/dem_vs_gmt.sh: GMT).
-#include <ogr_spatialref.h>
-
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -11,6 +9,7 @@
 #include "strata/ingest/log_reader.h"
 #include "strata/ingest/scan_loop.h"
 #include "strata/mapping/site_frame.h"
+#include "strata/mapping/sounding_projection.h"
 
 namespace strata::apps {
 namespace {
@@ -41,15 +40,7 @@ void RunSoundings(const SoundingsOptions& o) {
   const std::string crs = !o.crs.empty()                  ? o.crs
                           : !site.projected_crs().empty() ? site.projected_crs()
                                                           : "EPSG:32629";
-  OGRSpatialReference geo, dst;
-  geo.importFromEPSG(4326);
-  geo.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);  // lon, lat
-  if (dst.SetFromUserInput(crs.c_str()) != OGRERR_NONE || !dst.IsProjected())
-    throw DataError("'" + crs + "' is not a projected CRS");
-  dst.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  std::unique_ptr<OGRCoordinateTransformation> to_proj(
-      OGRCreateCoordinateTransformation(&geo, &dst));
-  if (!to_proj) throw DataError("no transformation from WGS84 to " + crs);
+  auto projection = Unwrap(mapping::SoundingProjection::Create(frame, crs));
 
   std::unique_ptr<std::FILE, CloseFile> f(std::fopen(o.out.c_str(), "wb"));
   if (!f) throw DataError("cannot create " + o.out);
@@ -57,32 +48,25 @@ void RunSoundings(const SoundingsOptions& o) {
   std::setvbuf(f.get(), buffer, _IOFBF, sizeof buffer);
   const bool binary = o.format == "bin";
   uint64_t n = 0;
-  bool transform_failed = false;
-  std::vector<double> x, y, z, xyz;
+  std::string transform_error;
+  mapping::ProjectedPoints pts;
+  std::vector<double> xyz;
   const auto summary = ingest::PrepareLogScans(
       o.log, poses,
       [&](const ingest::PreparedScan& scan) {
         const size_t m = scan.points_map.size();
-        x.resize(m), y.resize(m), z.assign(m, 0.0);
-        for (size_t i = 0; i < m; ++i) {
-          // Horizontal position at the datum, as the COG maps a cell centre into the map frame
-          // (ToEnu at the origin height); the height stays map-frame z, the COG's elevation.
-          const auto& p = scan.points_map[i];
-          const mapping::Geodetic g = frame.ToGeodetic({p.x(), p.y(), 0.0});
-          x[i] = g.lon_deg, y[i] = g.lat_deg;
-        }
-        if (!to_proj->Transform(m, x.data(), y.data(), z.data())) {
-          transform_failed = true;
+        if (auto r = projection.Project(scan.points_map, pts); !r) {
+          transform_error = r.error().message;
           return;
         }
         if (binary) {
           xyz.resize(3 * m);
           for (size_t i = 0; i < m; ++i)
-            xyz[3 * i] = x[i], xyz[3 * i + 1] = y[i], xyz[3 * i + 2] = scan.points_map[i].z();
+            xyz[3 * i] = pts.x[i], xyz[3 * i + 1] = pts.y[i], xyz[3 * i + 2] = pts.z[i];
           std::fwrite(xyz.data(), sizeof(double), xyz.size(), f.get());
         } else {
           for (size_t i = 0; i < m; ++i)
-            std::fprintf(f.get(), "%.3f %.3f %.3f\n", x[i], y[i], double(scan.points_map[i].z()));
+            std::fprintf(f.get(), "%.3f %.3f %.3f\n", pts.x[i], pts.y[i], pts.z[i]);
         }
         n += m;
       },
@@ -93,7 +77,7 @@ void RunSoundings(const SoundingsOptions& o) {
     throw DataError(why);
   };
   if (!summary) fail(summary.error().message);
-  if (transform_failed) fail("transform to " + crs + " failed");
+  if (!transform_error.empty()) fail(transform_error);
   if (!written) fail("cannot write " + o.out);
   const auto& s = summary->stats;
   if (s.scans == 0) fail(o.log + " has no scans");

@@ -21,6 +21,8 @@ add_library(strata_mapping STATIC
   src/dem_pyramid.cpp
   src/volumes.cpp
   src/dem_export.cpp
+  src/dem_evaluation.cpp
+  src/sounding_projection.cpp
   src/mesh_tile.cpp
   src/glb_writer.cpp)
 add_library(strata::mapping ALIAS strata_mapping)

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <gdal_priv.h>
+#include <ogr_spatialref.h>
 #include <unistd.h>
 #include "run_strata.h"
 
@@ -15,11 +16,99 @@
 #include <string>
 #include <vector>
 
+#include "strata/mapping/dem_evaluation.h"
+#include "strata/mapping/site_frame.h"
+#include "strata/mapping/sounding_projection.h"
+
 namespace {
 
 namespace fs = std::filesystem;
 
 using strata::testing::Strata;
+
+const strata::mapping::Geodetic kOrigin{53.0, -9.5, 12.0};  // in UTM zone 29N
+
+/// The site origin in EPSG:32629, through OGR directly.
+void OriginUtm(double& x, double& y) {
+  OGRSpatialReference geo, utm;
+  geo.importFromEPSG(4326);
+  utm.importFromEPSG(32629);
+  geo.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  utm.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  std::unique_ptr<OGRCoordinateTransformation> t(OGRCreateCoordinateTransformation(&geo, &utm));
+  x = kOrigin.lon_deg, y = kOrigin.lat_deg;
+  ASSERT_TRUE(t && t->Transform(1, &x, &y));
+}
+
+TEST(SoundingProjection, ProjectsTheDatumPositionAndKeepsMapHeights) {
+  const strata::mapping::SiteFrame frame(kOrigin);
+  const auto geographic = strata::mapping::SoundingProjection::Create(frame, "EPSG:4326");
+  ASSERT_FALSE(geographic.ok());
+  EXPECT_EQ(geographic.error().message, "'EPSG:4326' is not a projected CRS");
+  auto projection = strata::mapping::SoundingProjection::Create(frame, "EPSG:32629");
+  ASSERT_TRUE(projection.ok()) << projection.error().message;
+  const std::vector<Eigen::Vector3f> points = {{0, 0, -5.25f}, {100, 0, -7.5f}};
+  strata::mapping::ProjectedPoints out;
+  ASSERT_TRUE(projection->Project(points, out).ok());
+  ASSERT_EQ(out.x.size(), 2u);
+  double x, y;
+  OriginUtm(x, y);
+  EXPECT_NEAR(out.x[0], x, 1e-6);
+  EXPECT_NEAR(out.y[0], y, 1e-6);
+  EXPECT_NEAR(out.x[1] - out.x[0], 100, 0.1);  // UTM scale and grid convergence
+  EXPECT_EQ(out.z[0], -5.25);
+  EXPECT_EQ(out.z[1], -7.5);
+}
+
+TEST(EvaluateDems, ComparesTheCommonCellsAndNamesAnotherGrid) {
+  GDALAllRegister();
+  const fs::path dir = fs::temp_directory_path() / ("strata-dem-eval-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  double ox, oy;
+  OriginUtm(ox, oy);
+  // 4 x 4 cells of 1 m around the origin at 1.5 m, one of them nodata; the truth is flat at 1 m.
+  auto write = [&](const std::string& name, int n) {
+    GDALDataset* ds = GetGDALDriverManager()->GetDriverByName("GTiff")->Create(
+        (dir / name).string().c_str(), n, n, 1, GDT_Float32, nullptr);
+    double gt[6] = {ox - 2, 1, 0, oy + 2, 0, -1};
+    ds->SetGeoTransform(gt);
+    OGRSpatialReference utm;
+    utm.importFromEPSG(32629);
+    ds->SetSpatialRef(&utm);
+    std::vector<float> z(static_cast<size_t>(n) * n, 1.5f);
+    z[5] = -9999;
+    GDALRasterBand* band = ds->GetRasterBand(1);
+    band->SetNoDataValue(-9999);
+    EXPECT_EQ(band->RasterIO(GF_Write, 0, 0, n, n, z.data(), n, n, GDT_Float32, 0, 0, nullptr),
+              CE_None);
+    GDALClose(ds);
+    return (dir / name).string();
+  };
+  const std::string a = write("a.tif", 4), b = write("b.tif", 5);
+  strata::mapping::DemTruth truth{-20, -20, 1, 41, 41, [](double, double) { return 1.0; }};
+  const strata::mapping::SiteFrame frame(kOrigin);
+  const auto r = strata::mapping::EvaluateDems({a}, truth, frame);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->crs, "EPSG:32629");
+  EXPECT_EQ(r->width, 4);
+  EXPECT_EQ(r->cell_m, 1.0);
+  EXPECT_EQ(r->compared_cells, 15u);
+  EXPECT_EQ(r->outside_truth, 0u);
+  ASSERT_EQ(r->dems.size(), 1u);
+  EXPECT_EQ(r->dems[0].valid_cells, 15u);
+  EXPECT_EQ(r->dems[0].mean_m, 0.5);
+  EXPECT_EQ(r->dems[0].rms_m, 0.5);
+  EXPECT_EQ(r->dems[0].max_abs_m, 0.5);
+  EXPECT_EQ(r->dems[0].over_half_m, 0u);
+  const auto other = strata::mapping::EvaluateDems({a, b}, truth, frame);
+  ASSERT_FALSE(other.ok());
+  EXPECT_EQ(other.error().message,
+            b + " is not on the grid of " + a + " (same size, origin and cell size needed)");
+  const auto missing = strata::mapping::EvaluateDems({(dir / "none.tif").string()}, truth, frame);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.error().message, "cannot open DEM " + (dir / "none.tif").string());
+  fs::remove_all(dir);
+}
 
 class SoundingsCli : public ::testing::Test {
  protected:
