@@ -22,6 +22,8 @@ add_library(strata_mapping STATIC
   src/volumes.cpp
   src/diff_products.cpp
   src/dem_export.cpp
+  src/dem_evaluation.cpp
+  src/sounding_projection.cpp
   src/mesh_tile.cpp
   src/options_valid.cpp
   src/glb_writer.cpp)
