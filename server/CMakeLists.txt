@@ -27,6 +27,8 @@ if(NOT STRATA_FUZZ)
     src/handler.cpp
     src/api_routes.cpp
     src/server_state.cpp
+    src/subscribers.cpp
+    src/ingest_writer.cpp
     src/http_server.cpp
     src/ws_ingest.cpp
     src/options_valid.cpp)

@@ -98,7 +98,7 @@ struct Server::Impl {
     poll_timer->expires_after(state->options.poll_interval);
     poll_timer->async_wait([this](beast::error_code ec) {
       if (ec || state->stopping) return;
-      state->PollAndBroadcast();
+      state->subscribers.PollAndBroadcast(*state->service);
       Poll();
     });
   }
@@ -251,7 +251,7 @@ void Server::Stop() {
   impl->stopper = std::thread([raw = impl.get()] {
     // One grace period for everything: queued ingests and in-flight requests.
     const auto deadline = std::chrono::steady_clock::now() + raw->state->options.shutdown_grace;
-    raw->state->DrainIngest(raw->state->options.shutdown_grace);
+    raw->state->writer.Drain(raw->state->options.shutdown_grace);
     while (raw->state->connections.load() > 0 && std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     for (auto& loop : raw->loops) loop->ioc.stop();

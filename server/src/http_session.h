@@ -320,7 +320,7 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
       return SendError(507, "the server could not stage the upload: " + ec.message(), false);
     if (ec) return DoClose();
     submitted_ = true;  // the writer thread removes the file
-    state_->SubmitIngest(path_, upload_name_, [self = this->shared_from_this()](HttpResponse r) {
+    state_->writer.Submit(path_, upload_name_, [self = this->shared_from_this()](HttpResponse r) {
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });

@@ -114,7 +114,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
     p.q_xyzw = {q.x(), q.y(), q.z(), q.w()};
     const mapping::Geodetic g = frame_.ToGeodetic({pm.x(), pm.y(), pm.z()});
     p.lon_deg = g.lon_deg, p.lat_deg = g.lat_deg, p.h_m = g.height_m;
-    state_->Broadcast(std::make_shared<const std::string>(PoseMessage(p)));
+    state_->subscribers.Broadcast(std::make_shared<const std::string>(PoseMessage(p)));
     state_->metrics.IncWsMessages("pose");
   }
 
@@ -158,7 +158,7 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
       return;
     }
     out_.close();
-    state_->SubmitIngest(
+    state_->writer.Submit(
         path_, log_name_, [self = this->shared_from_this(), answer](HttpResponse r) {
           if (!answer) return;
           net::post(self->ws_.get_executor(), [self, r = std::move(r)] {

@@ -63,7 +63,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
  private:
   void OnAccept(beast::error_code ec) {
     if (ec) return;
-    state_->Join(this->weak_from_this());
+    state_->subscribers.Join(this->weak_from_this());
     joined_ = true;
     DoRead();
   }
@@ -134,7 +134,7 @@ class WsSession : public Subscriber, public std::enable_shared_from_this<WsSessi
     if (!queue_.empty()) DoWrite();
   }
   void Leave() {
-    if (joined_) state_->Leave(this);
+    if (joined_) state_->subscribers.Leave(this);
     joined_ = false;
   }
 
