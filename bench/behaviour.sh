@@ -3,7 +3,7 @@
 # (issue 28): the same fingerprint before and after means the same maps, products and numbers.
 #   bench/behaviour.sh STRATA OUT.txt [WORKDIR]
 # On `bejanca` and `excavation --base bejanca` (the demo's flow): per version of the store the
-# delta hash, tiles hash and counts; the soundings export's SHA-256; a `--register` ingest's
+# delta hash, tiles hash and counts; the dig's cut and fill; the soundings export's SHA-256; a `--register` ingest's
 # delta hashes; `strata localize` + `eval ape`, `slam` + `eval ape`, `eval consistency` and
 # `eval dem` numbers. Compare two fingerprints with `diff`. Takes about 4 minutes on 2 cores.
 set -euo pipefail
@@ -27,6 +27,7 @@ sql() { sqlite3 "$1/store.sqlite" \
   q ingest dig/survey_2.slog --store store
   echo "== store: id parent delta_hash tiles_hash pings points rejected leaves bbox"; sql store
   q verify --store store && echo "verify: ok"
+  echo "== diff 6 -> 7 (the dig)"; "$strata" diff --store store --from 6 --to 7
   echo "== tiles rows"; sqlite3 store/store.sqlite \
     "SELECT layer, count(*), sum(length(data)) FROM tiles GROUP BY layer ORDER BY layer"
   echo "== localize + eval ape"
