@@ -37,20 +37,24 @@ mapping::SiteSettings SiteFromHeader(const proto::LogHeader& h) {
   return s;
 }
 
-/// Empty if the log's site is the store's (or the log names no origin), else why not.
+/// Empty if the log's site is the store's, else why not. A site is its name and its
+/// origin; a log that names no site, or no origin, is not refused for it.
 std::string SiteMismatch(const proto::LogHeader& h, const mapping::SiteSettings& s) {
   const auto& o = h.site().origin();
-  if (o.lat_deg() == 0 && o.lon_deg() == 0 && o.height_m() == 0) return {};
+  const std::string& name = h.site().name();
   // 1e-7 degrees is about a centimetre.
-  if (std::fabs(o.lat_deg() - s.origin_lat_deg) <= 1e-7 &&
-      std::fabs(o.lon_deg() - s.origin_lon_deg) <= 1e-7 &&
-      std::fabs(o.height_m() - s.origin_h_m) <= 0.01)
-    return {};
+  const bool same_origin = (o.lat_deg() == 0 && o.lon_deg() == 0 && o.height_m() == 0) ||
+                           (std::fabs(o.lat_deg() - s.origin_lat_deg) <= 1e-7 &&
+                            std::fabs(o.lon_deg() - s.origin_lon_deg) <= 1e-7 &&
+                            std::fabs(o.height_m() - s.origin_h_m) <= 0.01);
+  const bool same_name = name.empty() || s.name.empty() || name == s.name;
+  if (same_origin && same_name) return {};
+  if (same_origin) return "is of site '" + name + "', but the store is of site '" + s.name + "'";
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "is of site '%s' with origin (%.9f, %.9f, %.3f m) but the store's site '%s' has "
                 "origin (%.9f, %.9f, %.3f m)",
-                h.site().name().c_str(), o.lat_deg(), o.lon_deg(), o.height_m(), s.name.c_str(),
+                name.c_str(), o.lat_deg(), o.lon_deg(), o.height_m(), s.name.c_str(),
                 s.origin_lat_deg, s.origin_lon_deg, s.origin_h_m);
   return buf;
 }
@@ -86,21 +90,26 @@ Result<PoseTrajectory> ReadLogIdentity(const IngestOptions& o, proto::LogHeader&
   return PoseTrajectory(std::move(pose_t), std::move(poses));
 }
 
-/// The store at o.store_dir (created from the log header's site if missing), refused if
-/// it is another site's.
+/// The store at o.store_dir (created from the log header's site if missing).
 Result<std::unique_ptr<mapping::Store>> OpenStoreFor(const IngestOptions& o,
                                                      const proto::LogHeader& header) {
   auto store = fs::exists(fs::path(o.store_dir) / "store.sqlite")
                    ? mapping::OpenSqliteStore(o.store_dir, mapping::OpenMode::kWrite)
                    : mapping::CreateSqliteStore(o.store_dir, SiteFromHeader(header));
   if (!store) return store.error();
-  if (const std::string why = SiteMismatch(header, (*store)->site()); !why.empty()) {
+  return store;
+}
+
+/// A log of another site than the store's is refused (nothing is written).
+Result<void> CheckSite(const IngestOptions& o, const proto::LogHeader& header,
+                       const mapping::Store& store) {
+  if (const std::string why = SiteMismatch(header, store.site()); !why.empty()) {
     return MakeError(ErrorCode::kInvalidArgument, "log " + o.log_path + " " + why + " (store " +
                                                       o.store_dir +
                                                       "); nothing was written: a log goes into "
                                                       "the store of its own site");
   }
-  return store;
+  return {};
 }
 
 /// Where a log stands in the store, from the versions it already has there. A log whose
@@ -288,8 +297,9 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   if (resume.complete) {
     out.already_ingested = true;
     for (const auto& w : *existing) out.versions.push_back(w.id);
-    return out;
+    return out;  // (whatever its site: it was taken in before)
   }
+  if (auto c = CheckSite(o, header, **store); !c) return c.error();
   if (auto c = CheckResumeSettings(o, *existing, **store, poses_from_log); !c) return c.error();
   // 4. No poses given and none in the log: fuse its navigation records (localizer.h).
   std::shared_ptr<LocalizationResult> localization;

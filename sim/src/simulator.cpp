@@ -38,6 +38,9 @@ Result<Site> MakeSite(const SimOptions& c, const std::string& base_dir) {
       s.water_level_m = j.at("water_level_m");
       s.not_before_s = j.at("end_time_s").get<double>() + 86400;
       s.terrain_source = "base " + base_dir;
+      // Older truth directories have no site_name: theirs was "sim-" and the scenario.
+      s.name = j.contains("site_name") ? j.at("site_name").get<std::string>()
+                                       : "sim-" + j.at("scenario").get<std::string>();
       auto grid = ReadTerrainLocal((truth / j.at("terrain_current").get<std::string>()).string());
       if (!grid) return grid.error();
       s.terrain = std::move(*grid);
@@ -48,6 +51,7 @@ Result<Site> MakeSite(const SimOptions& c, const std::string& base_dir) {
     return s;
   }
   s.frame = mapping::SiteFrame({c.origin_lat_deg, c.origin_lon_deg, c.origin_h_m});
+  s.name = "sim-" + c.scenario;
   s.pit_length_m = c.pit_length_m;
   s.pit_width_m = c.pit_width_m;
   s.pit_depth_m = c.pit_depth_m;
@@ -168,6 +172,7 @@ Result<SimSummary> Simulate(const SimOptions& c, const std::string& out_dir,
                             {site.pit_length_m, site.pit_width_m, site.pit_depth_m}, site.terrain,
                             site.terrain_source));
   site_json["terrain_current"] = current;
+  site_json["site_name"] = site.name;
   site_json["surveys"] = surveys;
   std::ofstream out(truth / "site.json");
   out << site_json.dump(2) << "\n";

@@ -44,7 +44,7 @@ proto::LogHeader MakeHeader(const SimOptions& c, const Site& site, const Mounts&
   h.set_vehicle_type(c.vehicle);
   h.set_start_time_s(t0);
   auto* s = h.mutable_site();
-  s->set_name("sim-" + c.scenario);
+  s->set_name(site.name);
   s->mutable_origin()->set_lat_deg(site.frame.origin().lat_deg);
   s->mutable_origin()->set_lon_deg(site.frame.origin().lon_deg);
   s->mutable_origin()->set_height_m(site.frame.origin().height_m);

@@ -22,6 +22,9 @@ struct Site {
   double water_level_m = 0;
   double not_before_s = 0;  // surveys of a --base site start after its last one
   std::string terrain_source;
+  /// The site's name in the log headers: "sim-SCENARIO", or a --base site's own (its
+  /// surveys are of the same site, so a store of the base takes them).
+  std::string name;
 };
 
 /// What one survey produced (its times, size and outage window).

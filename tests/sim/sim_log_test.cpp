@@ -270,6 +270,12 @@ TEST_F(SimRun, BaseSiteIsSurveyedAgainWithItsDigs) {
   const auto ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
   EXPECT_EQ(ja["origin"], jb["origin"]);
   EXPECT_GT(jb["surveys"][0]["start_time_s"].get<double>(), ja["end_time_s"].get<double>());
+  // Of the base's site: its name in site.json and in the new survey's log header.
+  EXPECT_EQ(ja["site_name"], "sim-excavation");
+  EXPECT_EQ(jb["site_name"], "sim-excavation");
+  auto reader = ingest::LogReader::Open((Dir("again") / "survey.slog").string());
+  ASSERT_TRUE(reader.ok());
+  EXPECT_EQ((*reader)->header().site().name(), "sim-excavation");
   // The new survey sees the trench: the terrain is the base's terrain after the dig.
   auto after = ReadTerrainLocal((Dir("base") / "truth/terrain_local_after.tif").string());
   auto again = ReadTerrainLocal((Dir("again") / "truth/terrain_local.tif").string());
