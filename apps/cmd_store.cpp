@@ -69,6 +69,11 @@ void RunIngest(const ingest::IngestOptions& o) {
   if (s.duplicates)
     std::printf("warning: %llu duplicated scan record(s) integrated once\n",
                 (unsigned long long)s.duplicates);
+  if (s.already_in_store)
+    std::printf(
+        "%llu scan(s) already in the store (brought by another log or upload) left out: "
+        "each scan is integrated once\n",
+        (unsigned long long)s.already_in_store);
   for (const auto& k : s.skipped)
     std::printf("warning: skipped %llu corrupt bytes at byte offset %llu: %s\n",
                 (unsigned long long)k.bytes, (unsigned long long)k.offset, k.reason.c_str());

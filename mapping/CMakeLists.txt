@@ -12,6 +12,7 @@ add_library(strata_mapping STATIC
   src/version.cpp
   src/sqlite_store.cpp
   src/sqlite_open.cpp
+  src/sqlite_scans.cpp
   src/sqlite_tiles.cpp
   src/products.cpp
   src/dem_tile_pack.cpp

@@ -38,7 +38,7 @@ add_dependencies(apps_test strata)
 
 # Reliability (issue 10): crash recovery, a full disk and a read-only store, bad ingest inputs.
 strata_test(reliability_test SOURCES apps/crash_recovery_test.cpp apps/store_faults_test.cpp
-  apps/ingest_bad_input_test.cpp apps/ingest_resume_cli_test.cpp apps/ingest_resume_bad_input_test.cpp
+  apps/ingest_bad_input_test.cpp apps/ingest_identity_test.cpp apps/ingest_resume_cli_test.cpp apps/ingest_resume_bad_input_test.cpp
   LIBS strata::ingest strata::log strata::mapping GDAL::GDAL nlohmann_json::nlohmann_json)
 target_compile_definitions(reliability_test PRIVATE STRATA_BIN="$<TARGET_FILE:strata>"
   STRATA_TEST_CACHE_DIR="${CMAKE_CURRENT_BINARY_DIR}/reliability-cache")

@@ -3,6 +3,7 @@
 /// in the store, the pose source, registration, the map, the ingest pass (ingest_pass.h).
 #include "strata/ingest/ingest_log.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <unordered_set>
 
 #include "ingest_log_parts.h"
 #include "ingest_pass.h"
@@ -59,10 +61,16 @@ std::string SiteMismatch(const proto::LogHeader& h, const mapping::SiteSettings&
   return buf;
 }
 
+/// The time span of a log's scan records (none: t0 > t1).
+struct ScanSpan {
+  double t0 = INFINITY, t1 = -INFINITY;
+};
+
 /// The log read once through: its identity (SHA-256, the versions' provenance and the key
-/// of a resume), its header, and its own pose records (an empty trajectory if none).
+/// of a resume), its header, the time span of its scans, and its own pose records (an
+/// empty trajectory if none).
 Result<PoseTrajectory> ReadLogIdentity(const IngestOptions& o, proto::LogHeader& header,
-                                       IngestSummary& out) {
+                                       ScanSpan& span, IngestSummary& out) {
   auto source =
       OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt, .compute_sha256 = true});
   if (!source) return source.error();
@@ -74,6 +82,10 @@ Result<PoseTrajectory> ReadLogIdentity(const IngestOptions& o, proto::LogHeader&
     auto next = (*source)->Next(r);
     if (!next) return next.error();
     if (!*next) break;
+    if (r.has_multibeam() || r.has_range_scan()) {
+      span.t0 = std::min(span.t0, r.t());
+      span.t1 = std::max(span.t1, r.t());
+    }
     if (r.has_pose() && (pose_t.empty() || r.t() > pose_t.back())) {
       const auto& p = r.pose();
       pose_t.push_back(r.t());
@@ -244,7 +256,7 @@ Result<CorrectionTrack> SmoothedCorrections(const IngestOptions& o, const proto:
                                             const mapping::Store& store,
                                             const std::vector<mapping::VersionRecord>& existing,
                                             const std::vector<mapping::VersionRecord>& all,
-                                            MapRegistrar& registrar,
+                                            MapRegistrar& registrar, const ScanKeySet& known,
                                             const std::function<void(double)>& progress) {
   const int64_t base = !existing.empty() ? existing.front().parent
                        : all.empty()     ? 0
@@ -253,7 +265,7 @@ Result<CorrectionTrack> SmoothedCorrections(const IngestOptions& o, const proto:
   if (base > 0) {
     if (auto r = store.Reconstruct(base, scratch); !r) return r.error();
   }
-  return detail::RegisterLog(o, header, trajectory, scratch, registrar, progress);
+  return detail::RegisterLog(o, header, trajectory, scratch, registrar, &known, progress);
 }
 
 /// `progress` for a pass that is the share [p0, p0 + 0.5) of the work when there are two
@@ -274,7 +286,8 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   IngestSummary out;
   // 1. The log's identity and its own pose records.
   proto::LogHeader header;
-  auto own_poses = ReadLogIdentity(o, header, out);
+  ScanSpan span;
+  auto own_poses = ReadLogIdentity(o, header, span, out);
   if (!own_poses) return own_poses.error();
   // 2. The pose source as far as it is known before the store is: the trajectory given,
   //    else the log's own pose records, else (step 4) the localizer's.
@@ -301,6 +314,18 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   }
   if (auto c = CheckSite(o, header, **store); !c) return c.error();
   if (auto c = CheckResumeSettings(o, *existing, **store, poses_from_log); !c) return c.error();
+  // The scans in the log's time span that other logs or uploads brought: left out (a
+  // scan's identity, not its log's, decides). This log's own committed scans are a
+  // resume's, skipped by position as an uninterrupted run would have them.
+  ScanKeySet known;
+  if (span.t0 <= span.t1) {
+    auto scans = (*store)->ScanKeys(span.t0, span.t1);
+    if (!scans) return scans.error();
+    std::unordered_set<int64_t> own;
+    for (const auto& v : *existing) own.insert(v.id);
+    for (const auto& s : *scans)
+      if (!own.count(s.version)) known.insert(s.key);
+  }
   // 4. No poses given and none in the log: fuse its navigation records (localizer.h).
   std::shared_ptr<LocalizationResult> localization;
   if (localize) {
@@ -328,7 +353,7 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   const bool smoothed = registrar && !o.register_causal;
   CorrectionTrack track;
   if (smoothed) {
-    auto t = SmoothedCorrections(o, header, trajectory, **store, *existing, *all, *registrar,
+    auto t = SmoothedCorrections(o, header, trajectory, **store, *existing, *all, *registrar, known,
                                  PassProgress(progress, smoothed, 0));
     if (!t) return t.error();
     track = std::move(*t);
@@ -359,11 +384,13 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   const auto loop = ForEachScan(**source, pass.preparer(), trajectory,
                                 {.skip_records = resume.records,
                                  .skip_until_s = resume.after_s,
+                                 .known = &known,
                                  .progress = PassProgress(progress, smoothed, 0.5),
                                  .total_bytes = FileBytes(o.log_path)},
                                 [&pass](const ScanVisit& scan) { return pass.Add(scan); });
   if (!loop) return loop.error();
   out.duplicates = loop->duplicates;
+  out.already_in_store = loop->known;
   if (auto c = pass.Finish(loop->scan_records); !c) return c.error();
   // 8. The summary.
   out.resumed = resume.resuming();

@@ -81,7 +81,7 @@ Result<void> KeepFirstLines(const std::string& path, uint64_t lines) {
 /// corrections smoothed. `map` is the store's map before this log (a scratch copy).
 Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
                                     const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
-                                    MapRegistrar& registrar,
+                                    MapRegistrar& registrar, const ScanKeySet* known,
                                     const std::function<void(double)>& progress) {
   ScanPreparer prep(header, o.prep);
   auto source = OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt});
@@ -113,9 +113,9 @@ Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHead
     if (window.size() >= o.registration.window_pings) flush();
     return {};
   };
-  const auto read =
-      ForEachScan(**source, prep, trajectory,
-                  {.progress = progress, .total_bytes = FileBytes(o.log_path)}, on_scan);
+  const auto read = ForEachScan(
+      **source, prep, trajectory,
+      {.known = known, .progress = progress, .total_bytes = FileBytes(o.log_path)}, on_scan);
   if (!read) return read.error();
   flush();
   const auto& windows = registrar.windows();

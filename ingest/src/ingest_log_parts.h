@@ -12,6 +12,7 @@
 #include "strata/ingest/ingest_log.h"
 #include "strata/ingest/map_registration.h"
 #include "strata/ingest/pose_trajectory.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/tsdf_volume.h"
 #include "strata/result.h"
 
@@ -31,10 +32,11 @@ Result<void> KeepFirstLines(const std::string& path, uint64_t lines);
 /// The first pass of a smoothed --register (IngestOptions::register_causal): the log's
 /// scans, selected as the ingest pass selects them, aligned window by window by
 /// `registrar` to `map` and integrated into it (ray model) after; then the windows'
-/// corrections smoothed. `map` is the store's map before this log (a scratch copy).
+/// corrections smoothed. `map` is the store's map before this log (a scratch copy);
+/// `known`, the scans it holds already (left out, as the ingest pass leaves them out).
 Result<CorrectionTrack> RegisterLog(const IngestOptions& o, const proto::LogHeader& header,
                                     const PoseTrajectory& trajectory, mapping::TsdfVolume& map,
-                                    MapRegistrar& registrar,
+                                    MapRegistrar& registrar, const ScanKeySet* known,
                                     const std::function<void(double)>& progress);
 
 }  // namespace strata::ingest::detail

@@ -141,6 +141,7 @@ Result<void> IngestPass::Add(const ScanVisit& scan) {
   }
   ++out_.scans;
   ++v_scans_;
+  v_scan_ids_.push_back({t, scan.key});
   if (std::isnan(v_t0_)) v_t0_ = v_tmin_ = v_tmax_ = t;  // v_t0 opens the version
   v_tmin_ = std::min(v_tmin_, t);  // a ping logged late stays inside the data time
   v_tmax_ = std::max(v_tmax_, t);
@@ -185,13 +186,14 @@ Result<void> IngestPass::Commit(bool last, uint64_t records_to) {
   if (c_.registered_poses && !c_.registered_poses->flush())
     return MakeError(ErrorCode::kIo, "cannot write " + o.registered_poses_path);
   v.commit_time_s = Now();  // after the products: the time the version becomes visible
-  auto committed = c_.store.Commit(v, c_.volume, changes, std::move(*rows));
+  auto committed = c_.store.Commit(v, c_.volume, changes, std::move(*rows), v_scan_ids_);
   if (!committed) return committed.error();
   out_.versions.push_back(committed->id);
   v_scans_ = 0;
   v_records_from_ = records_to;
   v_t0_ = v_tmin_ = v_tmax_ = NAN;
   v_prep_start_ = prep_.stats();
+  v_scan_ids_.clear();
   return {};
 }
 

@@ -73,6 +73,7 @@ class IngestPass {
   uint64_t v_scans_ = 0;
   uint64_t v_records_from_ = 0;
   ScanPrepStats v_prep_start_;
+  std::vector<mapping::ScanId> v_scan_ids_;  ///< committed with the version
 };
 
 }  // namespace strata::ingest::detail

@@ -2,6 +2,8 @@
 /// @brief The one scan loop (scan_loop.h).
 #include "strata/ingest/scan_loop.h"
 
+#include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <unordered_set>
 
@@ -23,13 +25,32 @@ uint64_t FileBytes(const std::string& path) {
   return ec ? 0 : n;
 }
 
+mapping::ScanKey ScanKeyOf(const std::string& vehicle_id, const std::string& serialized) {
+  std::string bytes;
+  bytes.reserve(vehicle_id.size() + 1 + serialized.size());
+  bytes += vehicle_id;
+  bytes += '\0';
+  bytes += serialized;
+  const mapping::Digest d = mapping::Sha256(bytes.data(), bytes.size());
+  mapping::ScanKey k;
+  std::copy(d.begin(), d.begin() + k.size(), k.begin());
+  return k;
+}
+
+size_t ScanKeyHash::operator()(const mapping::ScanKey& k) const {
+  size_t h;  // the key is a hash already: its first bytes are as good as any
+  std::memcpy(&h, k.data(), sizeof h);
+  return h;
+}
+
 Result<ScanLoopStats> ForEachScan(RecordSource& source, ScanPreparer& prep, const PoseSource& poses,
                                   const ScanLoopOptions& o,
                                   const std::function<Result<void>(const ScanVisit&)>& on_scan) {
   ScanLoopStats stats;
   // A scan record's identity: a hash of all of it (a record with the timestamp of another
   // but other contents is no duplicate).
-  std::unordered_set<uint64_t> seen;
+  ScanKeySet seen;
+  const std::string& vehicle = source.header().vehicle_id();
   proto::LogRecord r;
   uint64_t n = 0;
   while (true) {
@@ -44,17 +65,22 @@ Result<ScanLoopStats> ForEachScan(RecordSource& source, ScanPreparer& prep, cons
     }
     if (!r.has_multibeam() && !r.has_range_scan()) continue;
     const uint64_t index = stats.scan_records++;
-    if (!seen.insert(std::hash<std::string>{}(r.SerializeAsString())).second) {
+    const mapping::ScanKey key = ScanKeyOf(vehicle, r.SerializeAsString());
+    if (!seen.insert(key).second) {
       ++stats.duplicates;  // logged twice: used once
       continue;
     }
     if (index < o.skip_records || r.t() <= o.skip_until_s) continue;  // committed before
+    if (o.known && o.known->count(key)) {
+      ++stats.known;  // in the map already: integrated once
+      continue;
+    }
     const auto pose = poses.PoseAt(r.t());
     if (!pose) {
       prep.CountNoPose(r);
       continue;
     }
-    if (auto s = on_scan(ScanVisit{index, r, *pose}); !s) return s.error();
+    if (auto s = on_scan(ScanVisit{index, r, *pose, key}); !s) return s.error();
   }
 }
 

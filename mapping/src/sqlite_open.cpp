@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
+#include "sqlite_scans.h"
 #include "sqlite_store_impl.h"
 #include "sqlite_tiles.h"
 #include "sqlite_util.h"
@@ -29,8 +30,9 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-/// 1: versions, deltas, checkpoints. 2: tile rows (sqlite_tiles.h), added on open.
-constexpr int kSchemaVersion = 2;
+/// 1: versions, deltas, checkpoints. 2: tile rows (sqlite_tiles.h). 3: scan identities
+/// (sqlite_scans.h). A writer adds what an older store lacks when it opens it.
+constexpr int kSchemaVersion = 3;
 
 const char* kSchema = R"sql(
 CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -236,8 +238,8 @@ Result<std::unique_ptr<Store>> CreateSqliteStore(const std::string& dir_s,
       sqlite3_close(db);
       return fail(e);
     }
-    std::string sql =
-        std::string("PRAGMA synchronous=FULL; BEGIN;") + kSchema + sqlite_tiles::kSchema;
+    std::string sql = std::string("PRAGMA synchronous=FULL; BEGIN;") + kSchema +
+                      sqlite_tiles::kSchema + sqlite_scans::kSchema;
     bool ok = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr) == SQLITE_OK;
     {
       Stmt st(db, "INSERT INTO meta VALUES(?, ?)");
@@ -318,18 +320,21 @@ Result<std::unique_ptr<Store>> OpenSqliteStore(const std::string& dir_s, OpenMod
                                                        std::to_string(kSchemaVersion)));
   }
   if (std::stoi(*schema) < kSchemaVersion && mode == OpenMode::kWrite) {
-    // Migration 1 -> 2: the tile rows' table; versions before it have no rows.
-    const std::string sql = std::string("BEGIN;") + sqlite_tiles::kSchema +
+    // Migrations 1 -> 2, the tile rows' table (versions before it have no rows), and
+    // 2 -> 3, the scan identities' (versions before it have none); both idempotent.
+    const std::string sql = std::string("BEGIN;") + sqlite_tiles::kSchema + sqlite_scans::kSchema +
                             "UPDATE meta SET value = '" + std::to_string(kSchemaVersion) +
                             "' WHERE key = 'schema_version'; COMMIT;";
     if (sqlite3_exec(*db, sql.c_str(), nullptr, nullptr, nullptr) != SQLITE_OK) {
-      Error e = SqlError(*db, "migrate the store to schema version 2");
+      Error e =
+          SqlError(*db, "migrate the store to schema version " + std::to_string(kSchemaVersion));
       sqlite3_exec(*db, "ROLLBACK", nullptr, nullptr, nullptr);
       return fail(e);
     }
   } else if (std::stoi(*schema) < kSchemaVersion) {
-    // A reader of an old store sees no tile rows (the table exists from here on).
+    // A reader of an old store sees no tile rows or scans (the tables exist from here on).
     sqlite3_exec(*db, sqlite_tiles::kSchema, nullptr, nullptr, nullptr);
+    sqlite3_exec(*db, sqlite_scans::kSchema, nullptr, nullptr, nullptr);
   }
   auto site = MetaValue(*db, "site");
   auto pub = MetaValue(*db, "public_key");

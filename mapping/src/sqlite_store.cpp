@@ -10,6 +10,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include "sqlite_scans.h"
 #include "sqlite_store_impl.h"
 #include "sqlite_tiles.h"
 #include "sqlite_util.h"
@@ -63,8 +64,13 @@ class SqliteStore final : public Store {
     return sqlite_tiles::Extent(db_, layer, z);
   }
 
+  Result<std::vector<StoredScan>> ScanKeys(double t0_s, double t1_s) const override {
+    return sqlite_scans::KeysBetween(db_, t0_s, t1_s);
+  }
+
   Result<VersionRecord> Commit(VersionRecord v, const TsdfVolume& volume, const ChangeSet& changes,
-                               std::vector<TileRow> tiles) override {
+                               std::vector<TileRow> tiles,
+                               const std::vector<ScanId>& scans) override {
     if (!key_) return MakeError(ErrorCode::kConflict, "store " + dir_ + " opened read-only");
     auto last = Latest();
     if (!last) return InStore(last.error(), "cannot read its latest version");
@@ -132,6 +138,7 @@ class SqliteStore final : public Store {
       if (sqlite3_step(st.s) != SQLITE_DONE) return fail("insert version " + std::to_string(v.id));
     }
     if (auto r = sqlite_tiles::Insert(db_, v.id, tiles); !r) return fail_with(r.error());
+    if (auto r = sqlite_scans::Insert(db_, v.id, scans); !r) return fail_with(r.error());
     if (site_.checkpoint_every > 0 && v.id % site_.checkpoint_every == 0) {
       if (auto r = InsertLeafChunks("checkpoints", v.id, volume, volume.AllLeaves(), nullptr); !r)
         return fail_with(r.error());

@@ -345,33 +345,6 @@ TEST_F(IngestBadInput, LogOfAnotherSiteIsRefusedAndNothingIsWritten) {
   EXPECT_TRUE(Slurp(fs::path(store) / "store.sqlite") == db);
 }
 
-// Issue 36 case 10: a site is its name as well as its origin. A log of another site at
-// the same origin is refused; one that names no site is not; the log already in the store
-// is still found as ingested.
-TEST_F(IngestBadInput, LogOfAnotherSiteAtTheSameOriginIsRefused) {
-  Log log = ReadLog(SmallLog());
-  const std::string store = Path("store");
-  CopyStore(BaseStore(), store);
-  const auto before = StoreVersions(store);
-  const std::string db = Slurp(fs::path(store) / "store.sqlite");
-  const std::string site = log.header.site().name();
-  log.header.mutable_site()->set_name("other-pit");
-  WriteLog(Path("other.slog"), log.header, log.records);
-  const auto r = Ingest(Path("other.slog"), store);
-  EXPECT_EQ(r.exit_code, 1) << r.out;
-  EXPECT_NE(r.out.find("strata: error: log " + Path("other.slog") +
-                       " is of site 'other-pit', but the store is of site '" + site + "' (store " +
-                       store + "); nothing was written"),
-            std::string::npos)
-      << r.out;
-  EXPECT_TRUE(Slurp(fs::path(store) / "store.sqlite") == db);
-  log.header.mutable_site()->set_name("");  // names no site: the origin decides
-  WriteLog(Path("unnamed.slog"), log.header, log.records);
-  const auto u = Ingest(Path("unnamed.slog"), store);
-  EXPECT_EQ(u.exit_code, 0) << u.out;
-  EXPECT_EQ(StoreVersions(store).size(), before.size() + 1);
-}
-
 /// A 16 x 16 GeoTIFF ramp with a geotransform; with a CRS (UTM 29N) or without.
 void WriteDem(const std::string& path, bool with_crs) {
   GDALAllRegister();

@@ -68,6 +68,10 @@ struct IngestSummary {
   /// Scan records dropped as duplicates: the same bytes as one already read (a record
   /// logged twice is integrated once).
   uint64_t duplicates = 0;
+  /// Scans the store held already, brought by another log or upload (a prefix of this
+  /// log ingested before, an upload sent again): integrated once, by the version that
+  /// first had them.
+  uint64_t already_in_store = 0;
   /// --skip-corrupt: the byte ranges skipped as corrupt (offset, bytes, why).
   std::vector<SkippedRange> skipped;
   MapRegistrationStats registration;  ///< with register_to_map

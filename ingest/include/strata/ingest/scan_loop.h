@@ -14,10 +14,12 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <unordered_set>
 
 #include "strata/ingest/pose_trajectory.h"
 #include "strata/ingest/record_source.h"
 #include "strata/ingest/scan_prep.h"
+#include "strata/mapping/store.h"
 #include "strata/result.h"
 
 namespace strata::ingest {
@@ -33,11 +35,22 @@ struct RecordSourceOptions {
 Result<std::unique_ptr<RecordSource>> OpenRecordSource(const std::string& path,
                                                        const RecordSourceOptions& options = {});
 
+/// A scan's identity (mapping::ScanKey): the first 16 bytes of the SHA-256 of the
+/// vehicle's id, a 0 byte, and the record's bytes (`serialized`). Vehicle, time and
+/// content: the same ping is the same key whatever file or upload brings it.
+mapping::ScanKey ScanKeyOf(const std::string& vehicle_id, const std::string& serialized);
+
+struct ScanKeyHash {
+  size_t operator()(const mapping::ScanKey& k) const;
+};
+using ScanKeySet = std::unordered_set<mapping::ScanKey, ScanKeyHash>;
+
 /// One scan record met by ForEachScan.
 struct ScanVisit {
   uint64_t index = 0;  ///< among the source's scan records, duplicates included
   const proto::LogRecord& record;
-  const Pose& pose;  ///< the pose source's, at the record's time
+  const Pose& pose;             ///< the pose source's, at the record's time
+  const mapping::ScanKey& key;  ///< its identity (ScanKeyOf)
 };
 
 /// Which scan records ForEachScan passes over before it asks for their pose, and progress.
@@ -46,6 +59,8 @@ struct ScanLoopOptions {
   /// `skip_until_s`, are in committed versions.
   uint64_t skip_records = 0;
   double skip_until_s = -INFINITY;
+  /// Scans the map holds already (Store::ScanKeys): passed over, counted as `known`.
+  const ScanKeySet* known = nullptr;
   /// Given the share of `total_bytes` read every 4096 records, if set.
   std::function<void(double)> progress;
   uint64_t total_bytes = 0;
@@ -55,11 +70,13 @@ struct ScanLoopOptions {
 struct ScanLoopStats {
   uint64_t scan_records = 0;  ///< multibeam pings and range scans read, duplicates included
   uint64_t duplicates = 0;    ///< the same bytes as a scan record before (used once)
+  uint64_t known = 0;         ///< in options.known: brought before by another log or upload
 };
 
 /// Reads `source` to its end: each sound speed profile into `prep`'s use (a bad one keeps
 /// the previous), each other record that is not a scan passed over; each scan record that
-/// is no duplicate and not skipped, and has a pose in `poses`, to on_scan in log order (one
+/// is no duplicate, not skipped and not known, and has a pose in `poses`, to on_scan in
+/// log order (one
 /// without a pose is counted by prep.CountNoPose). Stops at the first error of the source
 /// or of on_scan. The caller prepares (prep.Prepare) at the pose, or at a pose it derives
 /// from it (a registration's correction), when it uses the scan.

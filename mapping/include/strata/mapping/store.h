@@ -7,6 +7,8 @@
 /// rows commit in one transaction; one writer process at a time (DIR/writer.lock).
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -41,6 +43,24 @@ struct TileRow {
   std::string data;     ///< empty: the version removed the tile (nothing observed any more)
 };
 
+/// A scan's identity: the first 16 bytes of the SHA-256 of its vehicle's id and its
+/// record's bytes (scan_loop.h ScanKeyOf). The same ping brought again, by another log
+/// that holds it too or by an upload sent twice, has the same key.
+using ScanKey = std::array<uint8_t, 16>;
+
+/// A scan the map holds: its key and its time (by which the store finds the keys a log's
+/// time span may meet).
+struct ScanId {
+  double t_s = 0;
+  ScanKey key{};
+};
+
+/// A scan's key and the version that integrated it.
+struct StoredScan {
+  ScanKey key{};
+  int64_t version = 0;
+};
+
 /// tiles_hash of a version (version.h): SHA-256 over its rows sorted by (layer, z, x, y),
 /// each as the layer's UTF-8 bytes, one 0 byte, z, x and y as 4-byte little-endian
 /// integers, then the row's 32-byte hash. All zero bytes for a version without rows.
@@ -59,13 +79,22 @@ class Store {
   /// the leaves `changes` names, read from `volume`; a checkpoint of every leaf each
   /// checkpoint_every versions. One transaction. Errors: kIo, kConflict (read-only).
   /// `tiles` are the version's product rows (their hashes are filled in; tiles_hash is
-  /// computed from them).
+  /// computed from them); `scans` the identities of the scans it integrated (ScanKeys
+  /// finds them for later ingests, which leave those scans out).
   virtual Result<VersionRecord> Commit(VersionRecord meta, const TsdfVolume& volume,
-                                       const ChangeSet& changes, std::vector<TileRow> tiles) = 0;
+                                       const ChangeSet& changes, std::vector<TileRow> tiles,
+                                       const std::vector<ScanId>& scans) = 0;
+  Result<VersionRecord> Commit(VersionRecord meta, const TsdfVolume& volume,
+                               const ChangeSet& changes, std::vector<TileRow> tiles) {
+    return Commit(std::move(meta), volume, changes, std::move(tiles), {});
+  }
   Result<VersionRecord> Commit(VersionRecord meta, const TsdfVolume& volume,
                                const ChangeSet& changes) {
-    return Commit(std::move(meta), volume, changes, {});
+    return Commit(std::move(meta), volume, changes, {}, {});
   }
+  /// The scans committed with times in [t0_s, t1_s], with their versions (versions of
+  /// stores before schema version 3 have none).
+  virtual Result<std::vector<StoredScan>> ScanKeys(double t0_s, double t1_s) const = 0;
   /// The newest version's id, 0 if none: cheap (one indexed row), for polling.
   virtual Result<int64_t> LatestId() const = 0;
   /// The grid exactly as it was after committing `version` (0 = empty), into `out`
