@@ -111,8 +111,9 @@ HttpResponse IngestWriter::Run(const Job& job) {
                         {"localized", r->localized},
                         {"log_sha256", r->log_sha256},
                         {"scans", r->scans},
+                        {"scans_already_in_store", r->already_in_store},
                         {"truncated_bytes", r->truncated_bytes}};
-    res.status = r->already_ingested ? 200 : 201;
+    res.status = r->already_ingested || r->versions.empty() ? 200 : 201;  // 201: versions made
     res.route = "/api/v1/ingest";
     res.headers.emplace_back("Content-Type", "application/json");
     res.body = std::make_shared<const std::string>(j.dump());

@@ -99,8 +99,9 @@ TEST_F(IngestIdentity, LogOfAnotherSiteAtTheSameOriginIsRefused) {
   log.header.mutable_site()->set_name("");  // names no site: the origin decides
   WriteLog(Path("unnamed.slog"), log.header, log.records);
   const auto u = Ingest(Path("unnamed.slog"), store);
-  EXPECT_EQ(u.exit_code, 0) << u.out;
-  EXPECT_EQ(StoreVersions(store).size(), before.size() + 1);
+  EXPECT_EQ(u.exit_code, 0) << u.out;  // taken in: its pings are the store's already
+  EXPECT_NE(u.out.find("scan(s) already in the store"), std::string::npos) << u.out;
+  EXPECT_EQ(StoreVersions(store).size(), before.size());
 }
 
 }  // namespace
