@@ -7,6 +7,7 @@
 #include "commands.h"
 #include "progress.h"
 #include "strata/ingest/ingest_log.h"
+#include "strata/ingest/scan_loop.h"
 #include "strata/mapping/head.h"
 #include "strata/mapping/signing.h"
 #include "strata/mapping/store.h"
@@ -20,8 +21,16 @@ using nlohmann::json;
 void RunIngest(const ingest::IngestOptions& o) {
   ingest::IngestSummary s;
   {
-    Progress progress = Progress::Fraction("ingesting " + o.log_path);
-    s = Unwrap(ingest::IngestLog(o, [&](double f) { progress.UpdateFraction(f); }));
+    // In the work's unit, bytes of the log read: twice with a smoothed registration (its
+    // first pass, then the ingest pass). A log without a size (a FIFO) is refused by the
+    // reader anyway.
+    const uint64_t size = ingest::FileBytes(o.log_path);
+    const uint64_t reads = o.register_to_map && !o.register_causal ? 2 : 1;
+    Progress progress(
+        "ingesting " + o.log_path + (reads == 2 ? " (read twice: registration, integration)" : ""),
+        reads * size);
+    s = Unwrap(ingest::IngestLog(
+        o, [&](double f) { progress.Update(static_cast<uint64_t>(f * double(reads * size))); }));
   }
   if (s.already_ingested) {
     std::printf("%s (sha256 %s) is already in the store as version(s)", o.log_path.c_str(),
