@@ -69,7 +69,7 @@ strata_test(server_core_test SOURCES server/request_target_test.cpp server/auth_
 strata_test(mesh_test SOURCES mapping/mesh_tile_test.cpp
   LIBS strata::mapping draco::draco nlohmann_json::nlohmann_json)
 strata_test(server_test SOURCES server/handler_test.cpp server/route_table_test.cpp
-  server/lru_cache_test.cpp server/options_valid_test.cpp
+  server/lru_cache_test.cpp server/single_flight_test.cpp server/options_valid_test.cpp
   LIBS strata::server strata::mapping ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_include_directories(server_test PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 strata_test(client_test SOURCES clients/client_live_test.cpp clients/options_valid_test.cpp

@@ -1,11 +1,15 @@
+// Over 400 lines with a reason: one Impl (the read-only store handles, the caches, the
+// layer bounds) serves every product; its DEM, mesh and diff look-ups share all of it.
 #include "strata/server/tile_service.h"
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <map>
 
 #include "lru_cache.h"
+#include "single_flight.h"
 #include "strata/mapping/dem_pyramid.h"
 #include "strata/mapping/diff_products.h"
 #include "strata/mapping/products.h"
@@ -91,6 +95,16 @@ struct TileService::Impl {
   LruCache cache;
   std::mutex diff_mu;
   std::map<std::pair<int64_t, int64_t>, DiffReport> diffs;
+  /// Diffs and verifications being computed: a request for one of them waits for it
+  /// instead of computing it again (a flood of one diff rebuilds its two versions once).
+  SingleFlight<std::pair<int64_t, int64_t>, Result<DiffReport>> diff_flight;
+  SingleFlight<int64_t, mapping::VerifyReport> verify_flight;  ///< by the latest version
+  /// The last verification: its answer stands for a second after it finished if no version
+  /// came since (a burst of verify requests is answered by one run, not one per request).
+  std::mutex verify_mu;
+  int64_t verified_latest = -1;
+  std::chrono::steady_clock::time_point verified_at;
+  mapping::VerifyReport verified;
 
   explicit Impl(size_t cache_bytes) : cache(cache_bytes) {}
 
@@ -367,20 +381,22 @@ Result<std::optional<Blob>> TileService::DiffTile(const TileId& id, DiffFormat f
 Result<DiffReport> TileService::Diff(int64_t from, int64_t to) const {
   for (int64_t v : {from, to})
     if (auto r = impl_->CheckVersion(v); !r) return r.error();
+  const std::pair<int64_t, int64_t> key{from, to};
   {
     std::lock_guard lock(impl_->diff_mu);
-    auto it = impl_->diffs.find({from, to});
-    if (it != impl_->diffs.end()) return it->second;
+    if (auto it = impl_->diffs.find(key); it != impl_->diffs.end()) return it->second;
   }
-  const int native_zoom = Bounds("dem").native_zoom;
-  auto r = impl_->WithStore(
-      [&](mapping::Store& s) { return mapping::DiffVersions(s, from, to, native_zoom); });
-  if (!r) return r.error();
-  std::lock_guard lock(impl_->diff_mu);
-  if (impl_->diffs.size() >= impl_->config.diff_cache_entries)
-    impl_->diffs.erase(impl_->diffs.begin());
-  impl_->diffs[{from, to}] = *r;
-  return r;
+  return impl_->diff_flight.Get(key, [&]() -> Result<DiffReport> {
+    const int native_zoom = Bounds("dem").native_zoom;
+    auto r = impl_->WithStore(
+        [&](mapping::Store& s) { return mapping::DiffVersions(s, from, to, native_zoom); });
+    if (!r) return r.error();
+    std::lock_guard lock(impl_->diff_mu);
+    if (impl_->diffs.size() >= impl_->config.diff_cache_entries)
+      impl_->diffs.erase(impl_->diffs.begin());
+    impl_->diffs[key] = *r;
+    return r;
+  });
 }
 
 mapping::VerifyReport TileService::Verify() const {
@@ -391,7 +407,21 @@ mapping::VerifyReport TileService::Verify() const {
     r.problem = "the store's public key does not parse: " + key.error().message;
     return r;
   }
-  return impl_->WithStore([&](mapping::Store& s) { return mapping::VerifyStore(s, *key); });
+  const int64_t latest = impl_->latest.load();
+  {
+    std::lock_guard lock(impl_->verify_mu);
+    if (impl_->verified_latest == latest &&
+        std::chrono::steady_clock::now() - impl_->verified_at < std::chrono::seconds(1))
+      return impl_->verified;
+  }
+  return impl_->verify_flight.Get(latest, [&] {
+    auto r = impl_->WithStore([&](mapping::Store& s) { return mapping::VerifyStore(s, *key); });
+    std::lock_guard lock(impl_->verify_mu);
+    impl_->verified_latest = latest;
+    impl_->verified_at = std::chrono::steady_clock::now();
+    impl_->verified = r;
+    return r;
+  });
 }
 
 }  // namespace strata::server

@@ -18,6 +18,7 @@
 /// turn it off.
 #pragma once
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -36,5 +37,10 @@ inline void ReexecWithHugePageMalloc(char** argv) {
   if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
   execv("/proc/self/exe", argv);  // on failure: go on as we are
 }
+
+/// Gives the heap's free memory back to the system (glibc's malloc_trim): after work that
+/// held a TSDF or two and let them go (a diff, a verification), so that a server's
+/// resident size returns when a flood of such requests is over.
+inline void ReturnFreeMemory() { malloc_trim(0); }
 
 }  // namespace strata
