@@ -124,66 +124,6 @@ Result<void> CheckSite(const IngestOptions& o, const proto::LogHeader& header,
   return {};
 }
 
-/// Where a log stands in the store, from the versions it already has there. A log whose
-/// last version is marked complete is done; one that was interrupted (killed, disk full)
-/// resumes after the scan records its committed versions account for, which gives the
-/// same versions an uninterrupted run would have (batches restart at every version
-/// boundary). By record position, not data time: a ping logged out of order, behind a
-/// version boundary's time, belongs to the version it was read in. Versions written
-/// before the record range was kept resume after their data time.
-struct ResumePoint {
-  bool complete = false;
-  uint64_t records = 0;          ///< scan records in committed versions (by position)
-  double after_s = -INFINITY;    ///< or by data time (versions of older binaries)
-  uint64_t committed_scans = 0;  ///< of this log, in its versions
-  json registration;             ///< the registration's state after the last version
-  bool resuming() const { return records > 0 || std::isfinite(after_s); }
-};
-
-ResumePoint ResumePointOf(const std::vector<mapping::VersionRecord>& existing) {
-  ResumePoint at;
-  for (const auto& v : existing) {
-    at.committed_scans += v.pings;
-    const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
-    if (p.is_object() && p.value("log_complete", false)) {
-      at.complete = true;
-      return at;
-    }
-    if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object()) {
-      const uint64_t to = p["log_scan_records"].value("to", uint64_t{0});
-      if (to >= at.records && p.contains("registration_state"))
-        at.registration = p["registration_state"];
-      at.records = std::max(at.records, to);
-    } else
-      at.after_s = std::max(at.after_s, v.data_t1_s);
-  }
-  return at;
-}
-
-/// A resume is made with the settings of the interrupted run: others would make the
-/// log's later versions another way than its first ones (nothing is written).
-Result<void> CheckResumeSettings(const IngestOptions& o,
-                                 const std::vector<mapping::VersionRecord>& existing,
-                                 const mapping::Store& store, bool poses_from_log) {
-  if (existing.empty()) return {};
-  json before = json::parse(existing.back().parameters, nullptr, false);
-  // Registration written before smoothing existed was causal.
-  if (before.is_object() && before.contains("registration") && before["registration"].is_object() &&
-      !before["registration"].contains("smoothed"))
-    before["registration"]["smoothed"] = false;
-  if (!before.is_object()) return {};
-  const json now =
-      json::parse(detail::ParametersJson(o, store.site().tsdf, false, poses_from_log, 0, 0));
-  if (const std::string diff = detail::SettingsDiff(before, now); !diff.empty())
-    return MakeError(ErrorCode::kInvalidArgument,
-                     "log " + o.log_path + " was interrupted after version " +
-                         std::to_string(existing.back().id) + " of store " + o.store_dir +
-                         ", made with other settings than now (" + diff +
-                         "); resume it with the options it was started with (nothing was "
-                         "written)");
-  return {};
-}
-
 /// The prior of scan-to-map registration, per time: the localization's covariance, else
 /// the sidecar beside --poses (TRAJ.cov.jsonl), else `fallback`.
 Result<PoseCovAt> RegistrationPrior(const IngestOptions& o,
@@ -220,8 +160,8 @@ Result<PoseCovAt> RegistrationPrior(const IngestOptions& o,
 /// when resuming).
 Result<void> SetUpRegistration(const IngestOptions& o,
                                const std::shared_ptr<LocalizationResult>& localization,
-                               const ResumePoint& resume, std::optional<MapRegistrar>& registrar,
-                               std::ofstream& poses_out) {
+                               const detail::ResumePoint& resume,
+                               std::optional<MapRegistrar>& registrar, std::ofstream& poses_out) {
   Eigen::Matrix<double, 6, 6> fallback = Eigen::Matrix<double, 6, 6>::Zero();
   fallback.diagonal() << Eigen::Vector3d::Constant(o.default_sigma_pos_m * o.default_sigma_pos_m),
       Eigen::Vector3d::Constant(o.default_sigma_rot_rad * o.default_sigma_rot_rad);
@@ -268,6 +208,74 @@ Result<CorrectionTrack> SmoothedCorrections(const IngestOptions& o, const proto:
   return detail::RegisterLog(o, header, trajectory, scratch, registrar, &known, progress);
 }
 
+/// The pose source as far as it is known before the store is: the trajectory given, else
+/// the log's own pose records (empty if it has none: then the localizer's, LocalizeForIngest).
+Result<PoseTrajectory> GivenPoses(const IngestOptions& o, PoseTrajectory own_poses) {
+  if (o.poses_path.empty()) return own_poses;
+  return PoseTrajectory::ReadTum(o.poses_path);
+}
+
+/// The scans in the log's time span that other logs or uploads brought: left out (a
+/// scan's identity, not its log's, decides). This log's own committed scans are a
+/// resume's, skipped by position as an uninterrupted run would have them.
+Result<ScanKeySet> KnownScans(const mapping::Store& store, const ScanSpan& span,
+                              const std::vector<mapping::VersionRecord>& existing) {
+  ScanKeySet known;
+  if (span.t0 > span.t1) return known;
+  auto scans = store.ScanKeys(span.t0, span.t1);
+  if (!scans) return scans.error();
+  std::unordered_set<int64_t> own;
+  for (const auto& v : existing) own.insert(v.id);
+  for (const auto& sc : *scans)
+    if (!own.count(sc.version)) known.insert(sc.key);
+  return known;
+}
+
+/// No poses given and none in the log: its navigation records fused (localizer.h).
+Result<std::shared_ptr<LocalizationResult>> LocalizeForIngest(const IngestOptions& o) {
+  LocalizerOptions lo;
+  lo.skip_corrupt = o.skip_corrupt;
+  auto loc = LocalizeLog(o.log_path, lo);
+  if (!loc)
+    return MakeError(loc.error().code, loc.error().message +
+                                           " (the log has no pose records either; give "
+                                           "--poses TRAJ.tum)");
+  return std::make_shared<LocalizationResult>(std::move(*loc));
+}
+
+/// The map as of the store's latest version (`all`: its versions), into `volume`.
+Result<void> LoadLatest(const mapping::Store& store, const std::vector<mapping::VersionRecord>& all,
+                        mapping::TsdfVolume& volume) {
+  if (all.empty()) return {};
+  return store.Reconstruct(all.back().id, volume);
+}
+
+/// The ingest pass fed by the scan loop: each scan of the log that is not in a committed
+/// version or in the store already, at its pose, prepared, registered, integrated; the
+/// versions committed with their products.
+Result<void> RunIngestPass(const detail::IngestPassContext& context,
+                           const PoseTrajectory& trajectory, const detail::ResumePoint& resume,
+                           const ScanKeySet& known, const std::function<void(double)>& progress,
+                           IngestSummary& out) {
+  const IngestOptions& o = context.options;
+  detail::IngestPass pass(context, out);
+  auto source = OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt});
+  if (!source) return source.error();
+  const auto loop = ForEachScan(**source, pass.preparer(), trajectory,
+                                {.skip_records = resume.records,
+                                 .skip_until_s = resume.after_s,
+                                 .known = &known,
+                                 .progress = progress,
+                                 .total_bytes = FileBytes(o.log_path)},
+                                [&pass](const ScanVisit& scan) { return pass.Add(scan); });
+  if (!loop) return loop.error();
+  out.duplicates = loop->duplicates;
+  out.already_in_store = loop->known;
+  if (auto c = pass.Finish(loop->scan_records); !c) return c.error();
+  out.prep = pass.preparer().stats();
+  return {};
+}
+
 /// `progress` for a pass that is the share [p0, p0 + 0.5) of the work when there are two
 /// passes, the whole of it when there is one.
 std::function<void(double)> PassProgress(const std::function<void(double)>& progress,
@@ -289,16 +297,10 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   ScanSpan span;
   auto own_poses = ReadLogIdentity(o, header, span, out);
   if (!own_poses) return own_poses.error();
-  // 2. The pose source as far as it is known before the store is: the trajectory given,
-  //    else the log's own pose records, else (step 4) the localizer's.
-  PoseTrajectory trajectory;
-  if (!o.poses_path.empty()) {
-    auto t = PoseTrajectory::ReadTum(o.poses_path);
-    if (!t) return t.error();
-    trajectory = std::move(*t);
-  } else {
-    trajectory = std::move(*own_poses);
-  }
+  // 2. The pose source as far as it is known before the store is (step 4 for the rest).
+  auto given = GivenPoses(o, std::move(*own_poses));
+  if (!given) return given.error();
+  PoseTrajectory trajectory = std::move(*given);
   const bool localize = trajectory.size() == 0;
   const bool poses_from_log = !localize && o.poses_path.empty();
   // 3. The store of the log's site, and where the log stands in it.
@@ -306,38 +308,24 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   if (!store) return store.error();
   auto existing = (*store)->VersionsOfLog(out.log_sha256);
   if (!existing) return existing.error();
-  const ResumePoint resume = ResumePointOf(*existing);
+  const detail::ResumePoint resume = detail::ResumePointOf(*existing);
   if (resume.complete) {
     out.already_ingested = true;
     for (const auto& w : *existing) out.versions.push_back(w.id);
     return out;  // (whatever its site: it was taken in before)
   }
   if (auto c = CheckSite(o, header, **store); !c) return c.error();
-  if (auto c = CheckResumeSettings(o, *existing, **store, poses_from_log); !c) return c.error();
-  // The scans in the log's time span that other logs or uploads brought: left out (a
-  // scan's identity, not its log's, decides). This log's own committed scans are a
-  // resume's, skipped by position as an uninterrupted run would have them.
-  ScanKeySet known;
-  if (span.t0 <= span.t1) {
-    auto scans = (*store)->ScanKeys(span.t0, span.t1);
-    if (!scans) return scans.error();
-    std::unordered_set<int64_t> own;
-    for (const auto& v : *existing) own.insert(v.id);
-    for (const auto& s : *scans)
-      if (!own.count(s.version)) known.insert(s.key);
-  }
+  if (auto c = detail::CheckResumeSettings(o, *existing, **store, poses_from_log); !c)
+    return c.error();
+  auto known = KnownScans(**store, span, *existing);
+  if (!known) return known.error();
   // 4. No poses given and none in the log: fuse its navigation records (localizer.h).
   std::shared_ptr<LocalizationResult> localization;
   if (localize) {
-    LocalizerOptions lo;
-    lo.skip_corrupt = o.skip_corrupt;
-    auto loc = LocalizeLog(o.log_path, lo);
-    if (!loc)
-      return MakeError(loc.error().code, loc.error().message +
-                                             " (the log has no pose records either; give "
-                                             "--poses TRAJ.tum)");
-    trajectory = loc->Trajectory();
-    localization = std::make_shared<LocalizationResult>(std::move(*loc));
+    auto loc = LocalizeForIngest(o);
+    if (!loc) return loc.error();
+    localization = std::move(*loc);
+    trajectory = localization->Trajectory();
     out.localized = true;
   }
   // 5. Scan-to-map registration: the localization's covariance as the prior.
@@ -353,45 +341,33 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
   const bool smoothed = registrar && !o.register_causal;
   CorrectionTrack track;
   if (smoothed) {
-    auto t = SmoothedCorrections(o, header, trajectory, **store, *existing, *all, *registrar, known,
-                                 PassProgress(progress, smoothed, 0));
+    auto t = SmoothedCorrections(o, header, trajectory, **store, *existing, *all, *registrar,
+                                 *known, PassProgress(progress, smoothed, 0));
     if (!t) return t.error();
     track = std::move(*t);
     out.registration = registrar->stats();
     registrar.reset();
   }
   mapping::TsdfVolume volume((*store)->site().tsdf);
-  if (!all->empty()) {
-    if (auto r = (*store)->Reconstruct(all->back().id, volume); !r) return r.error();
-  }
+  if (auto r = LoadLatest(**store, *all, volume); !r) return r.error();
   // 7. The ingest pass: each scan at its pose, prepared, registered, integrated; versions
   //    committed with their products.
   const auto& site = (*store)->site();
-  detail::IngestPass pass(
-      {.options = o,
-       .header = header,
-       .store = **store,
-       .volume = volume,
-       .frame = mapping::SiteFrame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m}),
-       .poses_from_log = poses_from_log,
-       .records_from = resume.records,
-       .causal = registrar ? &*registrar : nullptr,
-       .smoothed = smoothed ? &track : nullptr,
-       .registered_poses = registered_out.is_open() ? &registered_out : nullptr},
-      out);
-  auto source = OpenRecordSource(o.log_path, {.skip_corrupt = o.skip_corrupt});
-  if (!source) return source.error();
-  const auto loop = ForEachScan(**source, pass.preparer(), trajectory,
-                                {.skip_records = resume.records,
-                                 .skip_until_s = resume.after_s,
-                                 .known = &known,
-                                 .progress = PassProgress(progress, smoothed, 0.5),
-                                 .total_bytes = FileBytes(o.log_path)},
-                                [&pass](const ScanVisit& scan) { return pass.Add(scan); });
-  if (!loop) return loop.error();
-  out.duplicates = loop->duplicates;
-  out.already_in_store = loop->known;
-  if (auto c = pass.Finish(loop->scan_records); !c) return c.error();
+  const detail::IngestPassContext context{
+      .options = o,
+      .header = header,
+      .store = **store,
+      .volume = volume,
+      .frame = mapping::SiteFrame({site.origin_lat_deg, site.origin_lon_deg, site.origin_h_m}),
+      .poses_from_log = poses_from_log,
+      .records_from = resume.records,
+      .causal = registrar ? &*registrar : nullptr,
+      .smoothed = smoothed ? &track : nullptr,
+      .registered_poses = registered_out.is_open() ? &registered_out : nullptr};
+  if (auto r = RunIngestPass(context, trajectory, resume, *known,
+                             PassProgress(progress, smoothed, 0.5), out);
+      !r)
+    return r.error();
   // 8. The summary.
   out.resumed = resume.resuming();
   if (out.versions.empty() && !existing->empty()) {
@@ -401,7 +377,6 @@ Result<IngestSummary> IngestLog(const IngestOptions& o,
     out.already_ingested = true;
     for (const auto& w : *existing) out.versions.push_back(w.id);
   }
-  out.prep = pass.preparer().stats();
   if (registrar) out.registration = registrar->stats();
   if (registered_out.is_open()) {
     registered_out.close();

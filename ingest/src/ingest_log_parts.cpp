@@ -2,12 +2,14 @@
 /// @brief The parts of IngestLog that stand alone (ingest_log_parts.h).
 #include "ingest_log_parts.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
 #include <vector>
 
+#include "ingest_pass.h"
 #include "strata/ingest/scan_loop.h"
 #include "strata/ingest/scan_prep.h"
 
@@ -15,6 +17,49 @@ namespace strata::ingest::detail {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+
+ResumePoint ResumePointOf(const std::vector<mapping::VersionRecord>& existing) {
+  ResumePoint at;
+  for (const auto& v : existing) {
+    at.committed_scans += v.pings;
+    const json p = json::parse(v.parameters, nullptr, /*allow_exceptions=*/false);
+    if (p.is_object() && p.value("log_complete", false)) {
+      at.complete = true;
+      return at;
+    }
+    if (p.is_object() && p.contains("log_scan_records") && p["log_scan_records"].is_object()) {
+      const uint64_t to = p["log_scan_records"].value("to", uint64_t{0});
+      if (to >= at.records && p.contains("registration_state"))
+        at.registration = p["registration_state"];
+      at.records = std::max(at.records, to);
+    } else
+      at.after_s = std::max(at.after_s, v.data_t1_s);
+  }
+  return at;
+}
+
+/// A resume is made with the settings of the interrupted run: others would make the
+/// log's later versions another way than its first ones (nothing is written).
+Result<void> CheckResumeSettings(const IngestOptions& o,
+                                 const std::vector<mapping::VersionRecord>& existing,
+                                 const mapping::Store& store, bool poses_from_log) {
+  if (existing.empty()) return {};
+  json before = json::parse(existing.back().parameters, nullptr, false);
+  // Registration written before smoothing existed was causal.
+  if (before.is_object() && before.contains("registration") && before["registration"].is_object() &&
+      !before["registration"].contains("smoothed"))
+    before["registration"]["smoothed"] = false;
+  if (!before.is_object()) return {};
+  const json now = json::parse(ParametersJson(o, store.site().tsdf, false, poses_from_log, 0, 0));
+  if (const std::string diff = SettingsDiff(before, now); !diff.empty())
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "log " + o.log_path + " was interrupted after version " +
+                         std::to_string(existing.back().id) + " of store " + o.store_dir +
+                         ", made with other settings than now (" + diff +
+                         "); resume it with the options it was started with (nothing was "
+                         "written)");
+  return {};
+}
 
 /// The settings in which two versions' parameters (ParametersJson) differ, as "name:
 /// before -> now" (at most four), leaving out what is meant to change from version to
