@@ -194,6 +194,86 @@ Result<std::vector<std::string>> MeshTiles(const TsdfVolume& volume, const SiteF
   return glbs;
 }
 
+/// Mesh tiles: the native tiles `ids`, then the parents of those that changed, each
+/// meshed from the volume at its own zoom (mesh_tile.h); the rows whose bytes changed.
+Result<std::vector<TileRow>> MeshRows(const TsdfVolume& volume, const SiteFrame& frame,
+                                      const Store& store, int64_t latest,
+                                      const std::vector<TileId>& ids, int native,
+                                      const ProductOptions& config) {
+  std::vector<TileRow> mesh_rows;
+  std::vector<TileId> level = ids;
+  for (int k = 0; k < config.mesh_levels && !level.empty(); ++k) {
+    auto glbs = MeshTiles(volume, frame, level, native, config.mesh);
+    if (!glbs) return glbs.error();
+    std::set<TileId> parents;
+    for (size_t i = 0; i < level.size(); ++i) {
+      auto c = OfferRow(store, latest, "mesh", level[i], std::move((*glbs)[i]), mesh_rows);
+      if (!c) return c.error();
+      if (*c) parents.insert({level[i].z - 1, level[i].x >> 1, level[i].y >> 1});
+    }
+    level.assign(parents.begin(), parents.end());
+  }
+  return mesh_rows;
+}
+
+/// One zoom down the pyramid (step 3 of UpdateProducts): each parent at zoom `z` of a
+/// tile in `changed` re-made over the cells its changed children changed (a parent cell
+/// depends on one child only), or whole from all four children at a zoom new to the
+/// pyramid (z < old_min: all of `footprint`); `changed` becomes the parents that changed.
+Result<void> UpdateParents(DemUpdate& update, int z, int old_min, const TileRange& footprint,
+                           int px, std::map<TileId, PixelRect>& changed) {
+  std::map<TileId, std::vector<std::pair<int, PixelRect>>> parents;  // changed children
+  for (const auto& [c, dirty] : changed)
+    parents[{z, c.x >> 1, c.y >> 1}].push_back({(c.x & 1) | ((c.y & 1) << 1), dirty});
+  if (z < old_min) {
+    const TileRange all_z = RangeOf(RectOfRange(footprint), z);
+    for (int y = all_z.y0; y <= all_z.y1; ++y)
+      for (int x = all_z.x0; x <= all_z.x1; ++x) parents[{z, x, y}];
+  }
+  // The children each parent is made from, looked up before the parallel part (Get
+  // reads the store).
+  std::vector<DemJob> pjobs;
+  std::vector<std::array<const DemTile*, 4>> children;                          // by job
+  std::vector<const std::vector<std::pair<int, PixelRect>>*> changed_children;  // by job
+  for (const auto& [p, quads] : parents) {
+    DemJob j;
+    j.id = p;
+    std::array<const DemTile*, 4> ch{};
+    j.whole = z < old_min || std::count_if(quads.begin(), quads.end(), [&](const auto& q) {
+                               return q.second == PixelRect::Whole(px);
+                             }) == 4;
+    for (int k = 0; k < 4; ++k) {
+      if (!j.whole &&
+          std::none_of(quads.begin(), quads.end(), [&](const auto& q) { return q.first == k; }))
+        continue;
+      auto c = update.Get({z + 1, 2 * p.x + (k & 1), 2 * p.y + (k >> 1)});
+      if (!c) return c.error();
+      ch[k] = *c;
+    }
+    pjobs.push_back(std::move(j));
+    children.push_back(ch);
+    changed_children.push_back(&quads);
+  }
+  const DemTile none = DemTile::Empty({}, px);
+  auto pran = update.Run(pjobs, [&](DemJob& j) {
+    const size_t i = static_cast<size_t>(&j - pjobs.data());
+    const auto& ch = children[i];
+    if (j.whole) {
+      for (int k = 0; k < 4; ++k)
+        if (ch[k]) DownsampleInto(*ch[k], k, PixelRect::Whole(px), j.tile);
+      j.dirty = PixelRect::Whole(px);
+      return;
+    }
+    for (const auto& [q, dirty] : *changed_children[i])  // an absent child: nothing observed
+      j.dirty.Expand(DownsampleInto(ch[q] ? *ch[q] : none, q, dirty, j.tile));
+  });
+  if (!pran) return pran.error();
+  changed.clear();
+  for (const auto& j : pjobs)
+    if (j.changed) changed[j.id] = j.dirty;
+  return {};
+}
+
 }  // namespace
 
 DemZooms DemZoomsOf(const SiteFrame& frame, double voxel_m, const TileRange* native_range,
@@ -265,20 +345,9 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
   if (footprint.x0 > footprint.x1) return update.TakeRows();  // nothing observed anywhere
   std::vector<TileRow> mesh_rows;
   if (config.mesh_levels > 0) {
-    // Mesh tiles: the same native tiles, then the parents of those that changed, each
-    // meshed from the volume at its own zoom (mesh_tile.h).
-    std::vector<TileId> level = ids;
-    for (int k = 0; k < config.mesh_levels && !level.empty(); ++k) {
-      auto glbs = MeshTiles(volume, frame, level, native, config.mesh);
-      if (!glbs) return glbs.error();
-      std::set<TileId> parents;
-      for (size_t i = 0; i < level.size(); ++i) {
-        auto c = OfferRow(store, *latest, "mesh", level[i], std::move((*glbs)[i]), mesh_rows);
-        if (!c) return c.error();
-        if (*c) parents.insert({level[i].z - 1, level[i].x >> 1, level[i].y >> 1});
-      }
-      level.assign(parents.begin(), parents.end());
-    }
+    auto m = MeshRows(volume, frame, store, *latest, ids, native, config);
+    if (!m) return m.error();
+    mesh_rows = std::move(*m);
   }
 
   // 3. Down the pyramid: each parent of a changed tile re-made over the cells its changed
@@ -288,55 +357,7 @@ Result<std::vector<TileRow>> UpdateProducts(const TsdfVolume& volume, const Chan
   const int min_zoom = DemZoomsOf(frame, vs, &footprint, px).min;
   const int old_min = *extent ? DemZoomsOf(frame, vs, &**extent, px).min : native;
   for (int z = native - 1; z >= min_zoom && (!changed.empty() || z < old_min); --z) {
-    std::map<TileId, std::vector<std::pair<int, PixelRect>>> parents;  // changed children
-    for (const auto& [c, dirty] : changed)
-      parents[{z, c.x >> 1, c.y >> 1}].push_back({(c.x & 1) | ((c.y & 1) << 1), dirty});
-    if (z < old_min) {
-      const TileRange all_z = RangeOf(RectOfRange(footprint), z);
-      for (int y = all_z.y0; y <= all_z.y1; ++y)
-        for (int x = all_z.x0; x <= all_z.x1; ++x) parents[{z, x, y}];
-    }
-    // The children each parent is made from, looked up before the parallel part (Get
-    // reads the store).
-    std::vector<DemJob> pjobs;
-    std::vector<std::array<const DemTile*, 4>> children;                          // by job
-    std::vector<const std::vector<std::pair<int, PixelRect>>*> changed_children;  // by job
-    for (const auto& [p, quads] : parents) {
-      DemJob j;
-      j.id = p;
-      std::array<const DemTile*, 4> ch{};
-      j.whole = z < old_min || std::count_if(quads.begin(), quads.end(), [&](const auto& q) {
-                                 return q.second == PixelRect::Whole(px);
-                               }) == 4;
-      for (int k = 0; k < 4; ++k) {
-        if (!j.whole &&
-            std::none_of(quads.begin(), quads.end(), [&](const auto& q) { return q.first == k; }))
-          continue;
-        auto c = update.Get({z + 1, 2 * p.x + (k & 1), 2 * p.y + (k >> 1)});
-        if (!c) return c.error();
-        ch[k] = *c;
-      }
-      pjobs.push_back(std::move(j));
-      children.push_back(ch);
-      changed_children.push_back(&quads);
-    }
-    const DemTile none = DemTile::Empty({}, px);
-    auto pran = update.Run(pjobs, [&](DemJob& j) {
-      const size_t i = static_cast<size_t>(&j - pjobs.data());
-      const auto& ch = children[i];
-      if (j.whole) {
-        for (int k = 0; k < 4; ++k)
-          if (ch[k]) DownsampleInto(*ch[k], k, PixelRect::Whole(px), j.tile);
-        j.dirty = PixelRect::Whole(px);
-        return;
-      }
-      for (const auto& [q, dirty] : *changed_children[i])  // an absent child: nothing observed
-        j.dirty.Expand(DownsampleInto(ch[q] ? *ch[q] : none, q, dirty, j.tile));
-    });
-    if (!pran) return pran.error();
-    changed.clear();
-    for (const auto& j : pjobs)
-      if (j.changed) changed[j.id] = j.dirty;
+    if (auto r = UpdateParents(update, z, old_min, footprint, px, changed); !r) return r.error();
   }
   std::vector<TileRow> rows = update.TakeRows();
   for (auto& r : mesh_rows) rows.push_back(std::move(r));

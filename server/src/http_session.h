@@ -22,7 +22,6 @@
 #include "http_framing.h"
 #include "response_cache.h"
 #include "server_state.h"
-#include "strata/huge_pages.h"
 #include "strata/server/route_table.h"
 #include "ws_ingest.h"
 #include "ws_session.h"
@@ -163,9 +162,8 @@ class HttpSession : public Stoppable, public std::enable_shared_from_this<HttpSe
     state_->metrics.AddSlowRequests(1);
     state_->run_slow([self = this->shared_from_this()] {
       HttpResponse r = Answer(self->request_, self->resolution_, self->state_->context);
+      --self->state_->slow_requests;
       self->state_->metrics.AddSlowRequests(-1);
-      // The last of a burst: the versions it rebuilt are freed, give their memory back.
-      if (--self->state_->slow_requests == 0) ReturnFreeMemory();
       net::post(self->stream_.get_executor(),
                 [self, r = std::move(r)]() mutable { self->Send(std::move(r)); });
     });

@@ -10,6 +10,7 @@
 
 #include "lru_cache.h"
 #include "single_flight.h"
+#include "strata/huge_pages.h"
 #include "strata/mapping/dem_pyramid.h"
 #include "strata/mapping/diff_products.h"
 #include "strata/mapping/products.h"
@@ -390,6 +391,7 @@ Result<DiffReport> TileService::Diff(int64_t from, int64_t to) const {
     const int native_zoom = Bounds("dem").native_zoom;
     auto r = impl_->WithStore(
         [&](mapping::Store& s) { return mapping::DiffVersions(s, from, to, native_zoom); });
+    ReturnFreeMemory();  // the two versions it rebuilt are gone: their memory back
     if (!r) return r.error();
     std::lock_guard lock(impl_->diff_mu);
     if (impl_->diffs.size() >= impl_->config.diff_cache_entries)
@@ -416,6 +418,7 @@ mapping::VerifyReport TileService::Verify() const {
   }
   return impl_->verify_flight.Get(latest, [&] {
     auto r = impl_->WithStore([&](mapping::Store& s) { return mapping::VerifyStore(s, *key); });
+    ReturnFreeMemory();
     std::lock_guard lock(impl_->verify_mu);
     impl_->verified_latest = latest;
     impl_->verified_at = std::chrono::steady_clock::now();

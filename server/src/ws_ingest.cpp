@@ -44,22 +44,31 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
 
  private:
   void DoRead() {
-    ws_.async_read(buffer_, [self = this->shared_from_this()](beast::error_code ec, size_t) {
-      self->OnRead(ec);
-    });
+    ws_.async_read_some(
+        buffer_, kReadChunk,
+        [self = this->shared_from_this()](beast::error_code ec, size_t) { self->OnSome(ec); });
   }
 
-  void OnRead(beast::error_code ec) {
+  /// A part of a message. The only text message is {"type":"end"}: one past the limit is
+  /// refused at once, unparsed, and the rest of it passed over as it arrives, never
+  /// buffered whole (the probe's 63 MiB of '[' took 5 GB and 14 s of an I/O thread to
+  /// parse). Any other message is read whole (up to the frame limit), then OnMessage.
+  void OnSome(beast::error_code ec) {
     if (ec || dropped_) return Finish(false);  // closed or failed: ingest what arrived
-    const bool text = ws_.got_text();
-    if (text && buffer_.size() > kMaxTextBytes) {
-      // The only text message is {"type":"end"}: a large one is refused unparsed (the
-      // probe's 63 MiB of '[' took 5 GB and 14 s of an I/O thread to parse).
+    if (ws_.got_text() && (skipping_text_ || buffer_.size() > kMaxTextBytes)) {
       buffer_.consume(buffer_.size());
-      Reply(ErrorMessage("text messages on /ingest: only {\"type\":\"end\"}, at most " +
-                         std::to_string(kMaxTextBytes) + " bytes"));
+      if (!skipping_text_)
+        Reply(ErrorMessage("text messages on /ingest: only {\"type\":\"end\"}, at most " +
+                           std::to_string(kMaxTextBytes) + " bytes"));
+      skipping_text_ = !ws_.is_message_done();
       return DoRead();
     }
+    if (!ws_.is_message_done()) return DoRead();
+    OnMessage();
+  }
+
+  void OnMessage() {
+    const bool text = ws_.got_text();
     const std::string msg = beast::buffers_to_string(buffer_.data());
     buffer_.consume(buffer_.size());
     if (text) {
@@ -186,7 +195,9 @@ class WsIngestSession : public std::enable_shared_from_this<WsIngestSession<Next
   std::deque<std::string> replies_;
   uint64_t records_ = 0, refused_ = 0;
   bool finished_ = false, closing_ = false, dropped_ = false;
+  bool skipping_text_ = false;  ///< passing over the rest of a refused text message
   static constexpr size_t kMaxTextBytes = 256;
+  static constexpr size_t kReadChunk = 64 << 10;  ///< bytes a read takes at most
   static constexpr size_t kMaxQueuedReplies = 64;
 };
 

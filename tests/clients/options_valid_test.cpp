@@ -8,6 +8,7 @@
 #include <limits>
 #include <string>
 
+#include "../options_check.h"
 #include "strata/client/client.h"
 #include "strata/client/fetch.h"
 #include "strata/client/watch.h"
@@ -15,30 +16,10 @@
 namespace strata::client {
 namespace {
 
+using ::strata::testing::ExpectValid;
+using ::strata::testing::kNaN;
+
 using namespace std::chrono_literals;
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-/// Why `o` is refused (a failure, and "", if it is accepted).
-template <class T>
-std::string Why(const T& o) {
-  std::string why;
-  EXPECT_FALSE(o.IsValid(&why));
-  return why;
-}
-
-#define EXPECT_REFUSED(o, field)                                          \
-  do {                                                                    \
-    const std::string why_ = Why(o);                                      \
-    EXPECT_NE(why_.find(field), std::string::npos) << "'" << why_ << "'"; \
-  } while (0)
-
-template <class T>
-void ExpectValid(const T& o) {
-  std::string why;
-  EXPECT_TRUE(o.IsValid(&why)) << why;
-  EXPECT_TRUE(o.IsValid(nullptr));
-}
 
 FetchOptions Mirror() {
   FetchOptions o;

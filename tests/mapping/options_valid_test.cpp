@@ -7,6 +7,7 @@
 #include <limits>
 #include <string>
 
+#include "../options_check.h"
 #include "strata/mapping/dem_pyramid.h"
 #include "strata/mapping/products.h"
 #include "strata/mapping/volumes.h"
@@ -14,28 +15,8 @@
 namespace strata::mapping {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-/// Why `o` is refused (a failure, and "", if it is accepted).
-template <class T>
-std::string Why(const T& o) {
-  std::string why;
-  EXPECT_FALSE(o.IsValid(&why));
-  return why;
-}
-
-#define EXPECT_REFUSED(o, field)                                          \
-  do {                                                                    \
-    const std::string why_ = Why(o);                                      \
-    EXPECT_NE(why_.find(field), std::string::npos) << "'" << why_ << "'"; \
-  } while (0)
-
-template <class T>
-void ExpectValid(const T& o) {
-  std::string why;
-  EXPECT_TRUE(o.IsValid(&why)) << why;
-  EXPECT_TRUE(o.IsValid(nullptr));
-}
+using ::strata::testing::ExpectValid;
+using ::strata::testing::kNaN;
 
 TEST(OptionsValid, DefaultsAreValid) {
   ExpectValid(ProductOptions{});

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <string>
 
+#include "../options_check.h"
 #include "strata/server/auth.h"
 #include "strata/server/http_server.h"
 #include "strata/server/tile_service.h"
@@ -13,28 +14,10 @@
 namespace strata::server {
 namespace {
 
+using ::strata::testing::ExpectValid;
+using ::strata::testing::kNaN;
+
 using namespace std::chrono_literals;
-
-/// Why `o` is refused (a failure, and "", if it is accepted).
-template <class T>
-std::string Why(const T& o) {
-  std::string why;
-  EXPECT_FALSE(o.IsValid(&why));
-  return why;
-}
-
-#define EXPECT_REFUSED(o, field)                                          \
-  do {                                                                    \
-    const std::string why_ = Why(o);                                      \
-    EXPECT_NE(why_.find(field), std::string::npos) << "'" << why_ << "'"; \
-  } while (0)
-
-template <class T>
-void ExpectValid(const T& o) {
-  std::string why;
-  EXPECT_TRUE(o.IsValid(&why)) << why;
-  EXPECT_TRUE(o.IsValid(nullptr));
-}
 
 ServerOptions WithStore(const std::string& store = "store") {
   ServerOptions o;

@@ -200,6 +200,14 @@ TEST_F(BadInput, AJsonBombOnWsIngestIsRefusedUnparsed) {
       << reply.dump();
   Client c(server->port());
   EXPECT_EQ(c.Get("/healthz").result_int(), 200);
+  // Refused as soon as it passes the limit, before its end arrives: a text message is
+  // never buffered whole (it was, up to the 64 MiB frame limit, before it was refused).
+  ws->stream().text(true);
+  ws->stream().write_some(false, net::buffer(std::string(4096, '[')));  // more to come
+  const json early = ws->Receive();
+  EXPECT_EQ(early["type"], "error");
+  EXPECT_NE(early["message"].get<std::string>().find("at most 256 bytes"), std::string::npos);
+  ws->stream().write_some(true, net::buffer(std::string(4096, '[')));  // its end, passed over
   ws->Send(R"({"type":"end"})");  // still served: the end of a stream with no header
   EXPECT_NE(ws->Receive()["message"].get<std::string>().find("no log header"), std::string::npos);
 }

@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "../options_check.h"
 #include "strata/sim/config.h"
 #include "strata/sim/terrain.h"
 #include "strata/sim/trajectory.h"
@@ -15,28 +16,8 @@
 namespace strata::sim {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-/// Why `o` is refused (a failure, and "", if it is accepted).
-template <class T>
-std::string Why(const T& o) {
-  std::string why;
-  EXPECT_FALSE(o.IsValid(&why));
-  return why;
-}
-
-#define EXPECT_REFUSED(o, field)                                          \
-  do {                                                                    \
-    const std::string why_ = Why(o);                                      \
-    EXPECT_NE(why_.find(field), std::string::npos) << "'" << why_ << "'"; \
-  } while (0)
-
-template <class T>
-void ExpectValid(const T& o) {
-  std::string why;
-  EXPECT_TRUE(o.IsValid(&why)) << why;
-  EXPECT_TRUE(o.IsValid(nullptr));
-}
+using ::strata::testing::ExpectValid;
+using ::strata::testing::kNaN;
 
 TEST(OptionsValid, DefaultsAndScenariosAreValid) {
   ExpectValid(MotionOptions{});

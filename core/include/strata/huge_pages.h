@@ -40,7 +40,9 @@ inline void ReexecWithHugePageMalloc(char** argv) {
 
 /// Gives the heap's free memory back to the system (glibc's malloc_trim): after work that
 /// held a TSDF or two and let them go (a diff, a verification), so that a server's
-/// resident size returns when a flood of such requests is over.
+/// resident size returns when a flood of such requests is over. It walks the heap under
+/// the allocator's locks: call it after such work, never per request (a trim per cached
+/// diff answer halved the soak's read rate).
 inline void ReturnFreeMemory() { malloc_trim(0); }
 
 }  // namespace strata

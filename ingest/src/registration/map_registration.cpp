@@ -163,6 +163,68 @@ Vec6 CorrectionTrack::At(double t) const {
 
 Pose CorrectionTrack::Corrected(const Pose& pose, double t) const { return Apply(At(t), pose); }
 
+namespace {
+
+/// A window aligned to the map's surface: the step `delta` about each scan's vehicle
+/// position by Gauss-Newton on the point-to-surface distances (Huber-weighted), with the
+/// prior `P_inv` on the step; `A` the last normal matrix, `used` the last iteration's
+/// points; `solved` false if a step was not finite.
+struct WindowFit {
+  Vec6 delta = Vec6::Zero();
+  Mat6 A = Mat6::Zero();
+  size_t used = 0;
+  bool solved = true;
+};
+
+WindowFit FitWindow(const mapping::TsdfVolume& map, const std::vector<PreparedScan>& scans,
+                    const std::vector<Pose>& poses, const Mat6& P_inv,
+                    const MapRegistrationOptions& o) {
+  SurfaceSampler sampler(map, o.min_weight);
+  const double info = 1 / (o.point_sigma_m * o.point_sigma_m);
+  WindowFit fit;
+  Vec6& delta = fit.delta;  // the step about each scan's vehicle position
+  Mat6& A = fit.A;
+  size_t& used = fit.used;
+  for (int iter = 0; iter < o.iterations; ++iter) {
+    Mat6 H = Mat6::Zero();
+    Vec6 g = Vec6::Zero();
+    used = 0;
+    const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
+    for (size_t s = 0; s < scans.size(); ++s) {
+      const Eigen::Vector3d& p = poses[s].p_map;
+      for (const Eigen::Vector3f& xf : scans[s].points_map) {
+        const Eigen::Vector3d a = xf.cast<double>() - p;
+        const Eigen::Vector3d x = xf.cast<double>() + w.cross(a) + v;
+        double d;
+        Eigen::Vector3d grad;
+        if (!sampler.Sample(x, d, grad) || std::abs(d) > o.max_abs_sdf_m) continue;
+        const double gn = grad.norm();
+        if (!(gn > 0.5 && gn < 1.5)) continue;  // not a clean surface (a corner, an edge)
+        Vec6 J;
+        J.head<3>() = a.cross(grad);
+        J.tail<3>() = grad;
+        const double hw = std::abs(d) <= o.huber_m ? 1.0 : o.huber_m / std::abs(d);
+        H.noalias() += (info * hw) * J * J.transpose();
+        g.noalias() += (info * hw * d) * J;
+        ++used;
+      }
+    }
+    if (used < o.min_points) break;
+    // Gauss-Newton with the prior on the step: (H + P^-1) dx = -(g + P^-1 delta).
+    A = H + P_inv;
+    const Vec6 dx = A.ldlt().solve(-(g + P_inv * delta));
+    if (!dx.allFinite()) {
+      fit.solved = false;
+      return fit;
+    }
+    delta += dx;
+    if (dx.tail<3>().norm() < 1e-4 && dx.head<3>().norm() < 1e-5) break;
+  }
+  return fit;
+}
+
+}  // namespace
+
 void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<PreparedScan>& scans,
                             std::vector<Pose>& poses) {
   if (scans.empty()) return;
@@ -224,46 +286,14 @@ void MapRegistrar::Register(const mapping::TsdfVolume& map, std::vector<Prepared
     return;
   }
 
-  SurfaceSampler sampler(map, o_.min_weight);
-  const double info = 1 / (o_.point_sigma_m * o_.point_sigma_m);
-  Vec6 delta = Vec6::Zero();  // the step about each scan's vehicle position
-  Mat6 A = Mat6::Zero();
-  size_t used = 0;
-  for (int iter = 0; iter < o_.iterations; ++iter) {
-    Mat6 H = Mat6::Zero();
-    Vec6 g = Vec6::Zero();
-    used = 0;
-    const Eigen::Vector3d w = delta.head<3>(), v = delta.tail<3>();
-    for (size_t s = 0; s < scans.size(); ++s) {
-      const Eigen::Vector3d& p = poses[s].p_map;
-      for (const Eigen::Vector3f& xf : scans[s].points_map) {
-        const Eigen::Vector3d a = xf.cast<double>() - p;
-        const Eigen::Vector3d x = xf.cast<double>() + w.cross(a) + v;
-        double d;
-        Eigen::Vector3d grad;
-        if (!sampler.Sample(x, d, grad) || std::abs(d) > o_.max_abs_sdf_m) continue;
-        const double gn = grad.norm();
-        if (!(gn > 0.5 && gn < 1.5)) continue;  // not a clean surface (a corner, an edge)
-        Vec6 J;
-        J.head<3>() = a.cross(grad);
-        J.tail<3>() = grad;
-        const double hw = std::abs(d) <= o_.huber_m ? 1.0 : o_.huber_m / std::abs(d);
-        H.noalias() += (info * hw) * J * J.transpose();
-        g.noalias() += (info * hw * d) * J;
-        ++used;
-      }
-    }
-    if (used < o_.min_points) break;
-    // Gauss-Newton with the prior on the step: (H + P^-1) dx = -(g + P^-1 delta).
-    A = H + P_inv;
-    const Vec6 dx = A.ldlt().solve(-(g + P_inv * delta));
-    if (!dx.allFinite()) {
-      ++stats_.refused_solve;
-      return;
-    }
-    delta += dx;
-    if (dx.tail<3>().norm() < 1e-4 && dx.head<3>().norm() < 1e-5) break;
+  const WindowFit fit = FitWindow(map, scans, poses, P_inv, o_);
+  if (!fit.solved) {
+    ++stats_.refused_solve;
+    return;
   }
+  const Vec6& delta = fit.delta;
+  const Mat6& A = fit.A;
+  const size_t used = fit.used;
   if (used < o_.min_points) {
     ++stats_.refused_few_points;
     return;
