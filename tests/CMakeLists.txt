@@ -54,7 +54,8 @@ strata_test(eval_test SOURCES ingest/evaluation_test.cpp ingest/calibration_test
   ingest/options_valid_test.cpp
   LIBS strata::ingest nlohmann_json::nlohmann_json)
 target_compile_definitions(eval_test PRIVATE STRATA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-strata_test(localizer_test SOURCES ingest/localizer_test.cpp LIBS strata::ingest strata::sim)
+strata_test(localizer_test SOURCES ingest/localizer_test.cpp ingest/localizer_mission_test.cpp
+  LIBS strata::ingest strata::sim)
 # The vocabulary library alone: it links nothing else of ours.
 strata_test(core_test SOURCES core/tiles_test.cpp core/geographic_grid_test.cpp core/ws_messages_test.cpp
   LIBS strata::core nlohmann_json::nlohmann_json)
